@@ -1,0 +1,1 @@
+"""Pure translation between wire bytes (MAVLink, zenoh payloads) and the core's events and commands."""

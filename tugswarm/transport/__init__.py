@@ -1,0 +1,1 @@
+"""Impure adapters: sockets, serial ports, zenoh sessions and clocks. Small, few branches."""
