@@ -61,7 +61,7 @@ def _violations(files: list[Path], forbidden: set[str]) -> list[str]:
     for file in files:
         for name in _imports(file):
             if any(name == bad or name.startswith(bad + ".") for bad in forbidden):
-                found.append(f"{file.relative_to(ROOT)} imports {name}")
+                found.append(f"{file.relative_to(ROOT) if file.is_relative_to(ROOT) else file} imports {name}")
     return found
 
 
