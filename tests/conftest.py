@@ -1,0 +1,43 @@
+"""Shared test fixtures. Keep it small; add yours with a focused str_replace.
+
+MAVLINK20/MAVLINK_DIALECT are set here, before any test module imports ``pymavlink.mavutil``, so
+every ``mavutil`` connection in the tests speaks MAVLink 2 with the ardupilotmega dialect.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+os.environ.setdefault("MAVLINK_DIALECT", "ardupilotmega")
+
+import socket  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+
+import pytest  # noqa: E402
+
+
+def _free_port(kind: int) -> int:
+    # Bind port 0 and give the port back. Another process could grab it before the test binds it;
+    # on loopback in a test run that race is rare enough, and the error would be loud (EADDRINUSE).
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture
+def free_tcp_port() -> Callable[[], int]:
+    """A function returning a currently free TCP port on 127.0.0.1 (call it once per port needed)."""
+    return lambda: _free_port(socket.SOCK_STREAM)
+
+
+@pytest.fixture
+def free_udp_port() -> Callable[[], int]:
+    """A function returning a currently free UDP port on 127.0.0.1."""
+    return lambda: _free_port(socket.SOCK_DGRAM)
+
+
+@pytest.fixture
+def zenoh_endpoint(free_tcp_port: Callable[[], int]) -> Callable[[], str]:
+    """A function returning a fresh ``tcp/127.0.0.1:<free port>`` zenoh endpoint per call."""
+    return lambda: f"tcp/127.0.0.1:{free_tcp_port()}"
