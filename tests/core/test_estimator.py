@@ -1,0 +1,246 @@
+"""The tug's estimators: honest covariances, gating, ordering, angle wrapping, latency compensation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from filterpy.kalman import ExtendedKalmanFilter
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tugswarm.core.estimator import BargeEstimator, EstimatorParams, NeighbourTrack, OwnEstimator, Verdict
+from tugswarm.core.kalman import (
+    BARGE_MODEL,
+    CV_MODEL,
+    OWN_MODEL,
+    Track,
+    ekf_predict,
+    ekf_update,
+    gate_threshold,
+    wrap_angle,
+)
+
+P = EstimatorParams()
+
+
+def _psd_symmetric(M: np.ndarray) -> bool:
+    return bool(np.allclose(M, M.T, atol=0.0, rtol=0.0) and np.linalg.eigvalsh(M).min() >= -1e-12)
+
+
+def _own_at(t: float, x: float, y: float, vx: float, vy: float) -> OwnEstimator:
+    own = OwnEstimator(P)
+    own.update_fix(t, np.array([x, y]), np.array([vx, vy]))
+    return own
+
+
+# --- the procedural forms and filterpy's class agree (filterpy's test_procedure_form idea) ---------
+
+
+def test_procedural_update_matches_filterpy_class() -> None:
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(6, 6))
+    P0 = A @ A.T + np.eye(6)
+    x0 = rng.normal(size=6)
+    H = rng.normal(size=(3, 6))
+    R = np.diag([0.3, 0.2, 0.1])
+    z = rng.normal(size=3)
+    ekf = ExtendedKalmanFilter(dim_x=6, dim_z=3)
+    ekf.x, ekf.P = x0.copy(), P0.copy()
+    ekf.update(z, HJacobian=lambda _s: H, Hx=lambda s: H @ s, R=R)
+    x1, P1 = ekf_update(x0, P0, z - H @ x0, H, R)
+    np.testing.assert_allclose(ekf.x, x1, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(0.5 * (ekf.P + ekf.P.T), P1, rtol=0, atol=1e-12)
+
+
+def test_track_update_matches_procedural_predict_then_update() -> None:
+    x0, P0 = np.array([0.0, 0.0, 1.0, 0.5]), np.eye(4)
+    track = Track(CV_MODEL, x0, P0, 0.0, P)
+    H, R, z = np.eye(2, 4), np.eye(2) * 0.04, np.array([1.1, 0.4])
+    assert track.update(1.0, z, H, R) is Verdict.ACCEPTED
+    xp, Pp = ekf_predict(x0, P0, CV_MODEL.fx(x0, 1.0), CV_MODEL.F(x0, 1.0), CV_MODEL.Q(x0, 1.0, P))
+    x1, P1 = ekf_update(xp, Pp, z - H @ xp, H, R)
+    np.testing.assert_allclose(track.x, x1, atol=1e-12)
+    np.testing.assert_allclose(track.P, P1, atol=1e-12)
+
+
+# --- covariances kept honest -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("model", [OWN_MODEL, CV_MODEL, BARGE_MODEL], ids=lambda m: m.name)
+def test_process_noise_is_symmetric_psd_and_grows_with_dt(model) -> None:
+    x = np.array([1.0, 2.0, 0.3, 0.5, 0.4, 0.1][: model.dim])
+    q1, q2 = model.Q(x, 0.1, P), model.Q(x, 1.0, P)
+    assert _psd_symmetric(q1) and _psd_symmetric(q2)
+    assert np.trace(q2) > np.trace(q1)
+
+
+def test_one_long_prediction_equals_many_short_ones() -> None:
+    # Why ticks at any rate cannot change the estimate: CWNA discretisation composes exactly.
+    track = Track(OWN_MODEL, np.array([0, 0, 1, 0.5, 0.2, 0.05]), np.eye(6) * 0.1, 0.0, P)
+    x_long, P_long = track.predicted(2.0)
+    for k in range(1, 21):
+        x, Pk = track.predicted(k * 0.1)
+        track.ekf.x, track.ekf.P, track.t = x, Pk, k * 0.1
+    np.testing.assert_allclose(track.x, x_long, atol=1e-12)
+    np.testing.assert_allclose(track.P, P_long, atol=1e-12)
+
+
+@settings(derandomize=True, max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(0.0, 2.0),
+            st.floats(-5, 5),
+            st.floats(-5, 5),
+            st.floats(-math.pi, math.pi),
+            st.booleans(),
+        ),
+        min_size=1,
+        max_size=25,
+    )
+)
+def test_covariance_stays_symmetric_psd_under_any_sequence(steps) -> None:
+    own = OwnEstimator(P)
+    own.update_fix(0.0, np.zeros(2), np.zeros(2))
+    t = 0.0
+    for dt, x, y, yaw, with_rate in steps:
+        t += dt
+        own.update_fix(t, np.array([x, y]), np.array([0.1, -0.1]), pos_std_m=0.5)
+        own.update_heading(t, yaw, 0.01 if with_rate else None)
+        assert own.track is not None
+        assert _psd_symmetric(own.track.P)
+        assert -math.pi <= own.track.x[4] < math.pi
+
+
+def test_covariance_grows_during_a_dropout() -> None:
+    own = _own_at(0.0, 0.0, 0.0, 0.0, 0.0)
+    e0, e5 = own.estimate(0.0), own.estimate(5.0)
+    assert e0 is not None and e5 is not None
+    assert np.trace(e5.position_cov_m2) > 10 * np.trace(e0.position_cov_m2)
+
+
+def test_predicting_does_not_mutate_the_track() -> None:
+    own = _own_at(0.0, 0.0, 0.0, 1.0, 0.0)
+    assert own.track is not None
+    x, Pm = own.track.x.copy(), own.track.P.copy()
+    e = own.estimate(3.0)
+    assert e is not None and e.position_m[0] == pytest.approx(3.0)
+    np.testing.assert_array_equal(own.track.x, x)
+    np.testing.assert_array_equal(own.track.P, Pm)
+
+
+# --- gating ---------------------------------------------------------------------------------------
+
+
+def test_a_50_m_gps_jump_is_gated_and_a_persistent_one_resets_the_track() -> None:
+    own = _own_at(0.0, 0.0, 0.0, 0.0, 0.0)
+    for k in range(1, 11):
+        assert own.update_fix(0.1 * k, np.array([0.0, 0.0]), np.zeros(2)) is Verdict.ACCEPTED
+    verdicts = [own.update_fix(1.0 + 0.1 * k, np.array([50.0, 0.0]), np.zeros(2)) for k in range(1, 11)]
+    assert verdicts[:-1] == [Verdict.GATED] * (P.reinit_after_rejects - 1)
+    assert verdicts[-1] is Verdict.RESET
+    e = own.estimate(2.0)
+    assert e is not None and e.position_m[0] == pytest.approx(50.0)
+
+
+def test_a_single_jump_does_not_move_the_estimate() -> None:
+    own = _own_at(0.0, 0.0, 0.0, 0.0, 0.0)
+    own.update_fix(0.1, np.array([0.0, 0.0]), np.zeros(2))
+    assert own.update_fix(0.2, np.array([0.0, 50.0]), np.zeros(2)) is Verdict.GATED
+    assert own.update_fix(0.3, np.array([0.01, 0.0]), np.zeros(2)) is Verdict.ACCEPTED
+    e = own.estimate(0.3)
+    assert e is not None and np.linalg.norm(e.position_m) < 0.05
+
+
+def test_gate_threshold_is_the_chi_square_quantile() -> None:
+    assert gate_threshold(2, 0.99) == pytest.approx(9.2103, abs=1e-3)
+    assert gate_threshold(1, 0.95) == pytest.approx(3.8415, abs=1e-3)
+
+
+# --- angles ---------------------------------------------------------------------------------------
+
+
+def test_heading_residual_is_wrapped_across_pi() -> None:
+    own = OwnEstimator(P)
+    own.update_heading(0.0, math.radians(179.0), None)
+    own.update_fix(0.0, np.zeros(2), np.zeros(2))
+    for k in range(1, 6):
+        assert own.update_heading(0.1 * k, math.radians(-179.0), None) is Verdict.ACCEPTED
+    e = own.estimate(0.5)
+    assert e is not None and e.heading_known
+    # Converges across the cut (|yaw| near pi), never swings through 0.
+    assert abs(abs(e.yaw_rad) - math.pi) < math.radians(2.5)
+
+
+def test_first_heading_is_accepted_whatever_the_guess() -> None:
+    own = _own_at(0.0, 0.0, 0.0, 0.0, 0.0)
+    assert own.update_heading(0.1, -2.5, 0.0) is Verdict.ACCEPTED
+    e = own.estimate(0.1)
+    assert e is not None and e.yaw_rad == pytest.approx(-2.5, abs=0.05)
+
+
+def test_wrap_angle_range() -> None:
+    for a in (-10.0, -math.pi, 0.0, math.pi, 7.0):
+        assert -math.pi <= wrap_angle(a) < math.pi
+
+
+# --- ordering -------------------------------------------------------------------------------------
+
+
+def test_out_of_order_measurements_are_refused_small_reorders_tolerated() -> None:
+    own = _own_at(1.0, 0.0, 0.0, 0.0, 0.0)
+    assert own.update_fix(0.99, np.zeros(2), np.zeros(2)) is Verdict.ACCEPTED  # within the slack
+    assert own.update_fix(0.5, np.zeros(2), np.zeros(2)) is Verdict.OUT_OF_ORDER
+    track = NeighbourTrack(P, 2.0, np.zeros(2), np.zeros(2), np.eye(2) * 0.01)
+    assert track.update(1.9, np.zeros(2), np.zeros(2), np.eye(2) * 0.01) is Verdict.OUT_OF_ORDER
+
+
+# --- neighbours: latency compensation -------------------------------------------------------------
+
+
+def test_neighbour_is_predicted_to_now() -> None:
+    # A neighbour moving east at 0.3 m/s; its message is 0.3 s old when we look.
+    track = NeighbourTrack(P, 0.0, np.array([0.0, 0.0]), np.array([0.3, 0.0]), np.eye(2) * 1e-4)
+    for k in range(1, 11):
+        track.update(0.1 * k, np.array([0.03 * k, 0.0]), np.array([0.3, 0.0]), np.eye(2) * 1e-4)
+    e = track.estimate(1.3)
+    assert e.position_m[0] == pytest.approx(0.39, abs=0.01)
+    assert track.last().position_m[0] == pytest.approx(0.30, abs=0.01)
+
+
+# --- barge ----------------------------------------------------------------------------------------
+
+
+def test_turning_barge_is_predicted_on_an_arc() -> None:
+    barge = BargeEstimator(P)
+    v, r = 0.5, 0.1
+    barge.update_pose(0.0, np.zeros(2), 0.0, np.array([v, 0.0]), r)
+    e = barge.estimate(5.0)
+    assert e is not None
+    # Exact arc: radius v/r = 5 m, swept 0.5 rad.
+    expect = np.array([5.0 * math.sin(0.5), 5.0 * (1 - math.cos(0.5))])
+    np.testing.assert_allclose(e.position_m, expect, atol=0.05)
+    assert e.yaw_rad == pytest.approx(0.5)
+    np.testing.assert_allclose(e.velocity_mps, [v * math.cos(0.5), v * math.sin(0.5)], atol=1e-9)
+
+
+def test_barge_tracks_a_steady_pose_stream_and_wraps_yaw() -> None:
+    barge = BargeEstimator(P)
+    yaw0 = math.pi - 0.05
+    for k in range(30):
+        t = 0.1 * k
+        yaw = wrap_angle(yaw0 + 0.05 * t)
+        assert barge.update_pose(t, np.array([0.0, 0.0]), yaw, np.zeros(2), 0.05) is Verdict.ACCEPTED
+    e = barge.estimate(2.9)
+    assert e is not None
+    assert wrap_angle(e.yaw_rad - wrap_angle(yaw0 + 0.05 * 2.9)) == pytest.approx(0.0, abs=0.01)
+    assert _psd_symmetric(barge.track.P)
+
+
+def test_barge_jump_is_gated() -> None:
+    barge = BargeEstimator(P)
+    for k in range(5):
+        barge.update_pose(0.1 * k, np.zeros(2), 0.0, np.zeros(2), 0.0)
+    assert barge.update_pose(0.6, np.array([50.0, 0.0]), 0.0, np.zeros(2), 0.0) is Verdict.GATED

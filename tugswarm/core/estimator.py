@@ -1,0 +1,299 @@
+"""The tug's estimators: its own state, the barge's pose and motion, and neighbour tracks.
+
+Built on `tugswarm.core.kalman` (filterpy EKFs with gating, in the ENU world frame). This module
+turns measurements in the units the rest of the core speaks (world-frame metres, ENU yaw) into
+measurement vectors, Jacobians and noise, and reads estimates back out as frozen values.
+
+- `OwnEstimator`: constant velocity + constant turn rate of heading, from the autopilot's position
+  and ground velocity (GLOBAL_POSITION_INT, converted to ENU by the caller) and its heading and
+  yaw rate (ATTITUDE). The position noise comes from the receiver's reported accuracy when there
+  is one (GPS_RAW_INT ``h_acc``), otherwise from `EstimatorParams.gps_pos_std_m`.
+- `BargeEstimator`: rigid-body pose ``(x, y, yaw)``, body velocities and yaw rate, from the barge
+  topic (position, yaw, world velocity, yaw rate, covariance). The velocity measurement is
+  nonlinear in the state (``v_world = R(yaw) [u, v]``), so this one is a genuine EKF.
+- `NeighbourTrack`: a constant-velocity track from a neighbour's published state, updated at the
+  message's own timestamp and predicted to "now" (latency compensation).
+
+Out-of-order own measurements: the shell stamps receive times from several queues, so an own
+measurement may arrive a few milliseconds "before" the track's time. Those within
+``reorder_slack_s`` are fused at the track's time (a negligible error); older ones are refused.
+
+Pure: numpy only, plus the kalman module. Textbook letters are allowed in this module.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tugswarm.core.kalman import BARGE_MODEL, CV_MODEL, OWN_MODEL, EstimatorParams, Track, Verdict, wrap_angle
+
+__all__ = [
+    "EstimatorParams",
+    "Verdict",
+    "OwnEstimate",
+    "BargeEstimate",
+    "TrackEstimate",
+    "OwnEstimator",
+    "BargeEstimator",
+    "NeighbourTrack",
+]
+
+_REORDER_SLACK_S = 0.05
+_H_POS_VEL = np.eye(4, 6)  # [x, y, vx, vy] out of the own state
+_H_POS = np.eye(2, 6)
+_H_HEADING = np.zeros((2, 6))
+_H_HEADING[0, 4] = _H_HEADING[1, 5] = 1.0
+_H_YAW = _H_HEADING[:1]
+_H_CV = np.eye(4)
+
+
+@dataclass(frozen=True, slots=True)
+class OwnEstimate:
+    """The own tug's estimate at time ``t`` (ENU world frame)."""
+
+    t: float
+    position_m: np.ndarray
+    """(2,) [m]."""
+    velocity_mps: np.ndarray
+    """(2,) ground velocity [m/s]."""
+    yaw_rad: float
+    """Heading as ENU yaw [rad], CCW from east."""
+    yaw_rate_radps: float
+    position_cov_m2: np.ndarray
+    """(2, 2) position covariance [m^2]."""
+    heading_known: bool
+    """False until a heading was measured (the yaw is then a guess with a pi-sized sigma)."""
+
+
+@dataclass(frozen=True, slots=True)
+class BargeEstimate:
+    """The barge's estimate at time ``t`` (ENU world frame)."""
+
+    t: float
+    position_m: np.ndarray
+    yaw_rad: float
+    velocity_mps: np.ndarray
+    """(2,) world-frame velocity of the barge's origin [m/s]."""
+    yaw_rate_radps: float
+    cov: np.ndarray
+    """(3, 3) covariance of (x, y, yaw)."""
+
+
+@dataclass(frozen=True, slots=True)
+class TrackEstimate:
+    """A neighbour's estimate predicted to ``t``."""
+
+    t: float
+    position_m: np.ndarray
+    velocity_mps: np.ndarray
+    position_cov_m2: np.ndarray
+
+
+def _rot(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s], [s, c]])
+
+
+class OwnEstimator:
+    """The own tug. ``track`` is None until the first accepted fix."""
+
+    __slots__ = ("params", "track", "heading_known", "_pending_heading")
+
+    def __init__(self, params: EstimatorParams) -> None:
+        self.params = params
+        self.track: Track | None = None
+        self.heading_known = False
+        self._pending_heading: tuple[float, float] | None = None
+
+    def _time(self, t: float) -> float | None:
+        assert self.track is not None
+        if t >= self.track.t:
+            return t
+        return self.track.t if t >= self.track.t - _REORDER_SLACK_S else None
+
+    def update_fix(
+        self, t: float, position_m: np.ndarray, velocity_mps: np.ndarray | None, pos_std_m: float | None = None
+    ) -> Verdict:
+        """Fuse a position (and ground velocity, when known) measured at ``t``."""
+        p = self.params
+        sp = max(pos_std_m if pos_std_m is not None else p.gps_pos_std_m, p.min_pos_std_m)
+        pos = np.asarray(position_m, dtype=float)
+        vel = None if velocity_mps is None else np.asarray(velocity_mps, dtype=float)
+
+        def init() -> tuple[np.ndarray, np.ndarray]:
+            yaw, yaw_var = 0.0, math.pi**2
+            if self._pending_heading is not None:
+                yaw, yaw_var = self._pending_heading[0], p.heading_std_rad**2
+            v0 = vel if vel is not None else np.zeros(2)
+            v_var = p.gps_vel_std_mps**2 if vel is not None else p.init_vel_std_mps**2
+            x0 = np.array([pos[0], pos[1], v0[0], v0[1], yaw, 0.0])
+            P0 = np.diag([sp**2, sp**2, v_var, v_var, yaw_var, p.yaw_rate_std_radps**2 * 4.0])
+            return x0, P0
+
+        if self.track is None:
+            x0, P0 = init()
+            self.track = Track(OWN_MODEL, x0, P0, t, p)
+            self.heading_known = self._pending_heading is not None
+            return Verdict.ACCEPTED
+        tm = self._time(t)
+        if tm is None:
+            return Verdict.OUT_OF_ORDER
+        if vel is not None:
+            z, H = np.concatenate([pos, vel]), _H_POS_VEL
+            R = np.diag([sp**2, sp**2, p.gps_vel_std_mps**2, p.gps_vel_std_mps**2])
+        else:
+            z, H, R = pos, _H_POS, np.eye(2) * sp**2
+        verdict = self.track.update(tm, z, H, R, reinit=init)
+        if verdict is Verdict.RESET:
+            self.heading_known = self._pending_heading is not None
+        return verdict
+
+    def update_heading(self, t: float, yaw_rad: float, yaw_rate_radps: float | None) -> Verdict:
+        """Fuse a heading (ENU yaw) and optionally a yaw rate, measured at ``t``."""
+        p = self.params
+        self._pending_heading = (wrap_angle(yaw_rad), 0.0 if yaw_rate_radps is None else yaw_rate_radps)
+        if self.track is None:
+            return Verdict.ACCEPTED  # remembered: it seeds the heading of the first fix
+        tm = self._time(t)
+        if tm is None:
+            return Verdict.OUT_OF_ORDER
+        if yaw_rate_radps is not None:
+            z, H = np.array([yaw_rad, yaw_rate_radps]), _H_HEADING
+            R = np.diag([p.heading_std_rad**2, p.yaw_rate_std_radps**2])
+        else:
+            z, H, R = np.array([yaw_rad]), _H_YAW, np.eye(1) * p.heading_std_rad**2
+        verdict = self.track.update(tm, z, H, R, angles=(0,))
+        if verdict.used:
+            self.heading_known = True
+        return verdict
+
+    def estimate(self, t: float) -> OwnEstimate | None:
+        """The estimate predicted to ``t``; None before the first fix."""
+        if self.track is None:
+            return None
+        x, P = self.track.predicted(t)
+        return OwnEstimate(
+            t=t,
+            position_m=x[0:2],
+            velocity_mps=x[2:4],
+            yaw_rad=float(x[4]),
+            yaw_rate_radps=float(x[5]),
+            position_cov_m2=P[0:2, 0:2],
+            heading_known=self.heading_known,
+        )
+
+
+def _barge_h(x: np.ndarray) -> np.ndarray:
+    _px, _py, yaw, u, v, r = x
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([x[0], x[1], yaw, c * u - s * v, s * u + c * v, r])
+
+
+def _barge_H(x: np.ndarray) -> np.ndarray:
+    _px, _py, yaw, u, v, _r = x
+    c, s = math.cos(yaw), math.sin(yaw)
+    H = np.zeros((6, 6))
+    H[0, 0] = H[1, 1] = H[2, 2] = H[5, 5] = 1.0
+    H[3, 2], H[3, 3], H[3, 4] = -s * u - c * v, c, -s
+    H[4, 2], H[4, 3], H[4, 4] = c * u - s * v, s, c
+    return H
+
+
+class BargeEstimator:
+    """The barge, from its published pose. ``track`` is None until the first pose."""
+
+    __slots__ = ("params", "track")
+
+    def __init__(self, params: EstimatorParams) -> None:
+        self.params = params
+        self.track: Track | None = None
+
+    def update_pose(
+        self,
+        t: float,
+        position_m: np.ndarray,
+        yaw_rad: float,
+        velocity_mps: np.ndarray,
+        yaw_rate_radps: float,
+        cov: np.ndarray | None = None,
+    ) -> Verdict:
+        """Fuse a barge pose measured at ``t``. ``cov`` is the (3, 3) covariance of (x, y, yaw), if sent."""
+        p = self.params
+        if cov is None:
+            cov = np.diag([p.barge_pos_std_m**2, p.barge_pos_std_m**2, p.barge_yaw_std_rad**2])
+        cov = np.asarray(cov, dtype=float)
+        floor = np.diag([p.min_pos_std_m**2, p.min_pos_std_m**2, 1e-6])
+        R = np.zeros((6, 6))
+        R[0:3, 0:3] = 0.5 * (cov + cov.T) + floor
+        R[3, 3] = R[4, 4] = p.barge_vel_std_mps**2
+        R[5, 5] = p.barge_yaw_rate_std_radps**2
+        z = np.array([position_m[0], position_m[1], wrap_angle(yaw_rad), velocity_mps[0], velocity_mps[1], yaw_rate_radps])
+
+        def init() -> tuple[np.ndarray, np.ndarray]:
+            u, v = _rot(-z[2]) @ z[3:5]
+            return np.array([z[0], z[1], z[2], u, v, z[5]]), R.copy()
+
+        if self.track is None:
+            x0, P0 = init()
+            self.track = Track(BARGE_MODEL, x0, P0, t, p)
+            return Verdict.ACCEPTED
+        return self.track.update(t, z, _barge_H, R, hx=_barge_h, angles=(2,), reinit=init)
+
+    def estimate(self, t: float) -> BargeEstimate | None:
+        """The barge predicted to ``t``; None before the first pose."""
+        if self.track is None:
+            return None
+        x, P = self.track.predicted(t)
+        return BargeEstimate(
+            t=t,
+            position_m=x[0:2],
+            yaw_rad=float(x[2]),
+            velocity_mps=_rot(float(x[2])) @ x[3:5],
+            yaw_rate_radps=float(x[5]),
+            cov=P[0:3, 0:3],
+        )
+
+
+class NeighbourTrack:
+    """A neighbour's constant-velocity track, at the time of its last message."""
+
+    __slots__ = ("params", "track")
+
+    def __init__(
+        self, params: EstimatorParams, t: float, position_m: np.ndarray, velocity_mps: np.ndarray, pos_cov_m2: np.ndarray
+    ) -> None:
+        self.params = params
+        R = self._R(pos_cov_m2)
+        x0 = np.array([position_m[0], position_m[1], velocity_mps[0], velocity_mps[1]], dtype=float)
+        self.track = Track(CV_MODEL, x0, R, t, params)
+
+    def _R(self, pos_cov_m2: np.ndarray) -> np.ndarray:
+        p = self.params
+        c = np.asarray(pos_cov_m2, dtype=float)
+        R = np.zeros((4, 4))
+        R[0:2, 0:2] = 0.5 * (c + c.T) + np.eye(2) * p.min_pos_std_m**2
+        R[2, 2] = R[3, 3] = p.neighbour_vel_std_mps**2
+        return R
+
+    @property
+    def t(self) -> float:
+        return self.track.t
+
+    def update(self, t: float, position_m: np.ndarray, velocity_mps: np.ndarray, pos_cov_m2: np.ndarray) -> Verdict:
+        """Fuse the neighbour's state as published at its time ``t``."""
+        z = np.array([position_m[0], position_m[1], velocity_mps[0], velocity_mps[1]], dtype=float)
+        R = self._R(pos_cov_m2)
+        return self.track.update(t, z, _H_CV, R, reinit=lambda: (z.copy(), R.copy()))
+
+    def estimate(self, t: float) -> TrackEstimate:
+        """The track predicted to ``t`` (constant velocity)."""
+        x, P = self.track.predicted(t)
+        return TrackEstimate(t=t, position_m=x[0:2], velocity_mps=x[2:4], position_cov_m2=P[0:2, 0:2])
+
+    def last(self) -> TrackEstimate:
+        """The track at its last message, not extrapolated (where a silent neighbour was last known)."""
+        x, P = self.track.x, self.track.P
+        return TrackEstimate(t=self.track.t, position_m=x[0:2].copy(), velocity_mps=x[2:4].copy(), position_cov_m2=P[0:2, 0:2].copy())
