@@ -1,0 +1,330 @@
+"""Convex hull of the barge in its body frame: validation, projection, distances.
+
+Frame: the barge body frame, origin at the centre of mass, x forward, y to port (metres). A
+:class:`Hull` is a strictly convex polygon stored with counter-clockwise vertices; edge ``k`` runs
+from ``vertices[k]`` to ``vertices[(k + 1) % K]``, its unit tangent is ``tangents[k]`` and its
+outward unit normal ``normals[k] = (t_y, -t_x)``.
+
+shapely validates the outline once, at construction; every query afterwards is plain Python (one
+point) or numpy (``(N, 2)`` arrays), because the field evaluates them in its hot path.
+
+Projection onto the boundary (eq. 8 of the paper): ``rbar`` is the closest point of the boundary
+``dO`` to ``p``, from outside *and* from inside. It lies either strictly inside an edge
+(``on_edge``, then ``d rbar / d p = t t^T``) or on a vertex (then ``rbar`` is exactly that vertex
+and ``d rbar / d p = 0`` outside the hull). The signed distance is ``+|p - rbar|`` outside,
+``-|p - rbar|`` inside and 0 on the boundary.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+
+__all__ = ["BoundaryPoint", "BoundaryProjection", "Hull", "HullError"]
+
+# Relative tolerance (times the hull's size) for repeated vertices, collinear vertices and the
+# origin sitting on the boundary: far above rounding noise, far below any real outline detail.
+_REL_TOL = 1e-9
+
+
+class HullError(ValueError):
+    """A vertex list that is not a usable hull; ``reason`` says why in words."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(f"invalid hull: {reason}")
+        self.reason = reason
+
+
+@dataclass(frozen=True, slots=True)
+class BoundaryPoint:
+    """Closest boundary point of a hull to one query point ``p`` (body frame, metres)."""
+
+    point: tuple[float, float]
+    """``rbar``: the closest point of the boundary to ``p``."""
+    on_edge: bool
+    """True when ``rbar`` lies strictly inside an edge, False when it is a vertex."""
+    index: int
+    """Edge index when ``on_edge``, else vertex index."""
+    tangent: tuple[float, float] | None
+    """Unit tangent (counter-clockwise) of the edge when ``on_edge``, else None."""
+    normal: tuple[float, float]
+    """Outward unit normal at ``rbar`` seen from ``p``: the edge normal on an edge; at a vertex,
+    ``(p - rbar) / |p - rbar|`` from outside, else the bisector of the two edge normals."""
+    signed_distance: float
+    """``+|p - rbar|`` outside, ``-|p - rbar|`` inside, 0 on the boundary (metres)."""
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class BoundaryProjection:
+    """Batch form of :class:`BoundaryPoint` for ``N`` query points (arrays, row ``n`` = point ``n``)."""
+
+    point: np.ndarray
+    """(N, 2) closest boundary points ``rbar``."""
+    on_edge: np.ndarray
+    """(N,) bool, True where ``rbar`` lies strictly inside an edge."""
+    index: np.ndarray
+    """(N,) int: edge index where ``on_edge``, else vertex index."""
+    tangent: np.ndarray
+    """(N, 2) unit edge tangent where ``on_edge``, zeros at vertices."""
+    normal: np.ndarray
+    """(N, 2) outward unit normal at ``rbar`` (as in :attr:`BoundaryPoint.normal`)."""
+    signed_distance: np.ndarray
+    """(N,) signed distance to the boundary (metres, negative inside)."""
+
+
+def _as_vertex_array(vertices: Any) -> np.ndarray:
+    try:
+        v = np.array(vertices, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise HullError(f"vertices are not numbers ({exc})") from None
+    if v.ndim != 2 or v.shape[1] != 2:
+        raise HullError(f"vertices must have shape (K, 2), got {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise HullError("vertices must be finite (found NaN or inf)")
+    if len(v) >= 2 and np.array_equal(v[0], v[-1]):
+        v = v[:-1]  # a closed ring (shapely style): drop the repeated first vertex
+    if len(v) < 3:
+        raise HullError(f"need at least 3 distinct vertices, got {len(v)}")
+    return v
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Hull:
+    """Strictly convex polygon in the barge body frame (origin = centre of mass), CCW vertices.
+
+    Build with :meth:`from_vertices`, :meth:`rectangle` or :meth:`regular_polygon`. Construction
+    validates with shapely: finite coordinates, at least 3 distinct vertices, a simple ring,
+    non-zero area, strict convexity (no reflex and no 180-degree vertices) and the origin strictly
+    inside (the centre of mass of a convex body is interior; it also keeps ``|rbar| > 0``, which the
+    grasp term divides by). Clockwise input is reversed to counter-clockwise, keeping vertex 0 first.
+
+    Raises:
+        HullError: (a ValueError) naming the reason when the vertices do not form such a hull.
+    """
+
+    vertices: np.ndarray
+    """(K, 2) counter-clockwise vertices, read-only (metres)."""
+    r_max: float = field(init=False)
+    """Largest vertex distance from the origin (the paper's ``r_max``, metres)."""
+    perimeter: float = field(init=False)
+    area: float = field(init=False)
+    edge_lengths: np.ndarray = field(init=False, repr=False)
+    tangents: np.ndarray = field(init=False, repr=False)
+    normals: np.ndarray = field(init=False, repr=False)
+    _edges: tuple[tuple[float, ...], ...] = field(init=False, repr=False)
+    _vertex_normals: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        v = _as_vertex_array(self.vertices)
+        k = len(v)
+        e = np.roll(v, -1, axis=0) - v
+        lengths = np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1])
+        scale = float(np.max(np.abs(v))) or 1.0
+        short = np.flatnonzero(lengths <= _REL_TOL * scale)
+        if short.size:
+            raise HullError(f"vertices {short[0]} and {(short[0] + 1) % k} coincide")
+        ring = shapely.Polygon(v)
+        if not ring.is_valid:
+            raise HullError(f"the outline is not simple ({shapely.is_valid_reason(ring)})")
+        if ring.area <= _REL_TOL * scale * scale:
+            raise HullError("the outline is degenerate (zero area)")
+        if ring.exterior.is_ccw is False:
+            v = np.roll(v[::-1], 1, axis=0)  # reverse orientation, keep vertex 0 first
+            e = np.roll(v, -1, axis=0) - v
+            lengths = np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1])
+        if ring.convex_hull.area > ring.area * (1.0 + _REL_TOL):
+            raise HullError("the outline is not convex")
+        t = e / lengths[:, None]
+        turn = t[:, 0] * np.roll(t, -1, axis=0)[:, 1] - t[:, 1] * np.roll(t, -1, axis=0)[:, 0]
+        flat = np.flatnonzero(turn <= _REL_TOL)
+        if flat.size:
+            raise HullError(
+                f"vertex {(flat[0] + 1) % k} is collinear with its neighbours or reflex "
+                "(the hull must be strictly convex; drop 180-degree vertices)"
+            )
+        n = np.column_stack((t[:, 1], -t[:, 0]))
+        origin_clearance = float(np.min(v[:, 0] * n[:, 0] + v[:, 1] * n[:, 1]))  # a_k . n_k
+        if origin_clearance <= _REL_TOL * scale:
+            raise HullError(
+                "the origin (centre of mass) must lie strictly inside the hull: give the "
+                "vertices in the body frame"
+            )
+        vn = n + np.roll(n, 1, axis=0)  # vertex k: bisector of edges k-1 and k
+        vn /= np.sqrt(vn[:, 0] * vn[:, 0] + vn[:, 1] * vn[:, 1])[:, None]
+        for arr in (v, lengths, t, n, vn):
+            arr.setflags(write=False)
+        radii = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1])
+        nxt = np.roll(v, -1, axis=0)
+        edges = tuple(
+            (float(v[i, 0]), float(v[i, 1]), float(nxt[i, 0]), float(nxt[i, 1]),
+             float(t[i, 0]), float(t[i, 1]), float(lengths[i]))
+            for i in range(k)
+        )
+        for name, value in (
+            ("vertices", v), ("r_max", float(np.max(radii))),
+            ("perimeter", float(np.sum(lengths))), ("area", float(ring.area)),
+            ("edge_lengths", lengths), ("tangents", t), ("normals", n),
+            ("_edges", edges), ("_vertex_normals", vn),
+        ):
+            object.__setattr__(self, name, value)
+
+    # ----------------------------------------------------------------- constructors
+    @classmethod
+    def from_vertices(cls, vertices: Any) -> Hull:
+        """Validated hull from a (K, 2) vertex list in the body frame (either orientation).
+
+        A closing vertex equal to the first (shapely ring style) is dropped.
+
+        Raises:
+            HullError: naming the reason (shape, non-finite, repeated vertex, not simple, zero
+                area, not convex, collinear vertex, origin not strictly inside).
+        """
+        return cls(vertices)
+
+    @classmethod
+    def rectangle(cls, length: float, width: float) -> Hull:
+        """Rectangle centred on the origin, ``length`` along body x and ``width`` along y (m)."""
+        a, b = 0.5 * float(length), 0.5 * float(width)
+        return cls([(-a, -b), (a, -b), (a, b), (-a, b)])
+
+    @classmethod
+    def regular_polygon(cls, n: int, radius: float, rotation_rad: float = 0.0) -> Hull:
+        """Regular ``n``-gon centred on the origin, vertex radius ``radius`` (m), vertex 0 at
+        angle ``rotation_rad`` from body x."""
+        if int(n) != n or n < 3:
+            raise HullError(f"a regular polygon needs an integer n >= 3, got {n!r}")
+        ang = rotation_rad + 2.0 * np.pi * np.arange(int(n)) / int(n)
+        return cls(np.column_stack((radius * np.cos(ang), radius * np.sin(ang))))
+
+    # ----------------------------------------------------------------- value semantics
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Hull) and np.array_equal(self.vertices, other.vertices)
+
+    def __hash__(self) -> int:
+        return hash(self.vertices.tobytes())
+
+    def to_shapely(self) -> shapely.Polygon:
+        """The hull as a shapely Polygon (for plotting, contact geometry outside the hot path)."""
+        return shapely.Polygon(self.vertices)
+
+    # ----------------------------------------------------------------- one point (plain Python)
+    def _project_xy(self, px: float, py: float) -> tuple[float, float, bool, int, float, float, float]:
+        """Hot path: ``(qx, qy, on_edge, index, tx, ty, signed_distance)`` for one point.
+
+        The first edge attaining the minimum distance wins (ties only on the inner medial axis,
+        or at a vertex where both adjacent edges give that same vertex).
+        """
+        best = math.inf
+        qx = qy = tx = ty = 0.0
+        on_edge = False
+        index = 0
+        outside = False
+        k = len(self._edges)
+        for i, (ax, ay, bx, by, ex, ey, length) in enumerate(self._edges):
+            rx = px - ax
+            ry = py - ay
+            if rx * ey - ry * ex > 0.0:  # (p - a) . outward normal > 0
+                outside = True
+            s = rx * ex + ry * ey
+            if s <= 0.0:
+                cx, cy, edge, j = ax, ay, False, i
+            elif s >= length:
+                cx, cy, edge, j = bx, by, False, (i + 1) % k
+            else:
+                cx, cy, edge, j = ax + s * ex, ay + s * ey, True, i
+            dx = px - cx
+            dy = py - cy
+            dist2 = dx * dx + dy * dy
+            if dist2 < best:
+                best, qx, qy, on_edge, index, tx, ty = dist2, cx, cy, edge, j, ex, ey
+        dist = math.sqrt(best)
+        return qx, qy, on_edge, index, tx, ty, (dist if outside else -dist)
+
+    def closest_boundary_point(self, p: Any) -> BoundaryPoint:
+        """Closest point ``rbar`` of the boundary to ``p`` (2,), with its feature and normal."""
+        px, py = float(p[0]), float(p[1])
+        qx, qy, on_edge, index, tx, ty, sd = self._project_xy(px, py)
+        if on_edge:
+            normal = (ty, -tx)
+        elif sd > 0.0:
+            normal = ((px - qx) / sd, (py - qy) / sd)
+        else:
+            vn = self._vertex_normals[index]
+            normal = (float(vn[0]), float(vn[1]))
+        return BoundaryPoint(
+            point=(qx, qy), on_edge=on_edge, index=index,
+            tangent=(tx, ty) if on_edge else None, normal=normal, signed_distance=sd,
+        )
+
+    # ----------------------------------------------------------------- batch (numpy)
+    def closest_boundary_points(self, points: Any) -> BoundaryProjection:
+        """Vectorised :meth:`closest_boundary_point` for (N, 2) points; same arithmetic, so the
+        results equal the one-point form bit for bit."""
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        v = self.vertices
+        nxt = np.roll(v, -1, axis=0)
+        t = self.tangents
+        rx = p[:, 0:1] - v[:, 0]  # (N, K)
+        ry = p[:, 1:2] - v[:, 1]
+        outside = np.any(rx * t[:, 1] - ry * t[:, 0] > 0.0, axis=1)
+        s = rx * t[:, 0] + ry * t[:, 1]
+        lo = s <= 0.0
+        hi = s >= self.edge_lengths
+        cx = np.where(lo, v[:, 0], np.where(hi, nxt[:, 0], v[:, 0] + s * t[:, 0]))
+        cy = np.where(lo, v[:, 1], np.where(hi, nxt[:, 1], v[:, 1] + s * t[:, 1]))
+        dx = p[:, 0:1] - cx
+        dy = p[:, 1:2] - cy
+        best = np.argmin(dx * dx + dy * dy, axis=1)
+        rows = np.arange(len(p))
+        q = np.column_stack((cx[rows, best], cy[rows, best]))
+        on_edge = ~(lo[rows, best] | hi[rows, best])
+        k = len(v)
+        index = np.where(hi[rows, best], (best + 1) % k, best)
+        tb = t[best]
+        dxb, dyb = dx[rows, best], dy[rows, best]
+        dist = np.sqrt(dxb * dxb + dyb * dyb)
+        sd = np.where(outside, dist, -dist)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            radial = np.column_stack((dxb / sd, dyb / sd))
+        normal = np.where(
+            on_edge[:, None], self.normals[best],
+            np.where((sd > 0.0)[:, None], radial, self._vertex_normals[index]),
+        )
+        return BoundaryProjection(
+            point=q, on_edge=on_edge, index=index,
+            tangent=np.where(on_edge[:, None], tb, 0.0), normal=normal, signed_distance=sd,
+        )
+
+    # ----------------------------------------------------------------- either form
+    def signed_distance(self, p: Any) -> float | np.ndarray:
+        """Signed distance to the boundary: + outside, - inside (m). (2,) -> float, (N, 2) -> (N,)."""
+        a = np.asarray(p, dtype=float)
+        if a.ndim == 1:
+            return self._project_xy(float(a[0]), float(a[1]))[6]
+        return self.closest_boundary_points(a).signed_distance
+
+    def distance(self, p: Any) -> float | np.ndarray:
+        """Distance to the closed hull, ``d(p, O)``: 0 inside (m). (2,) -> float, (N, 2) -> (N,)."""
+        sd = self.signed_distance(p)
+        return max(sd, 0.0) if isinstance(sd, float) else np.maximum(sd, 0.0)
+
+    def contains(self, p: Any) -> bool | np.ndarray:
+        """True where ``p`` is in the closed hull (boundary included). (2,) -> bool, (N, 2) -> (N,)."""
+        a = np.asarray(p, dtype=float)
+        pts = a.reshape(-1, 2)
+        h = (pts[:, 0:1] - self.vertices[:, 0]) * self.tangents[:, 1] - (
+            pts[:, 1:2] - self.vertices[:, 1]
+        ) * self.tangents[:, 0]
+        inside = np.all(h <= 0.0, axis=1)
+        return bool(inside[0]) if a.ndim == 1 else inside
+
+    def outward_normal(self, p: Any) -> np.ndarray:
+        """Outward unit normal at the closest boundary point (see :attr:`BoundaryPoint.normal`):
+        the gradient of the signed distance wherever that is differentiable. (2,) or (N, 2)."""
+        a = np.asarray(p, dtype=float)
+        n = self.closest_boundary_points(a.reshape(-1, 2)).normal
+        return n[0] if a.ndim == 1 else n
