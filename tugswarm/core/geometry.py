@@ -116,6 +116,7 @@ class Hull:
     tangents: np.ndarray = field(init=False, repr=False)
     normals: np.ndarray = field(init=False, repr=False)
     _edges: tuple[tuple[float, ...], ...] = field(init=False, repr=False)
+    _next: np.ndarray = field(init=False, repr=False)
     _vertex_normals: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -155,10 +156,10 @@ class Hull:
             )
         vn = n + np.roll(n, 1, axis=0)  # vertex k: bisector of edges k-1 and k
         vn /= np.sqrt(vn[:, 0] * vn[:, 0] + vn[:, 1] * vn[:, 1])[:, None]
-        for arr in (v, lengths, t, n, vn):
+        nxt = np.roll(v, -1, axis=0)
+        for arr in (v, nxt, lengths, t, n, vn):
             arr.setflags(write=False)
         radii = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1])
-        nxt = np.roll(v, -1, axis=0)
         edges = tuple(
             (float(v[i, 0]), float(v[i, 1]), float(nxt[i, 0]), float(nxt[i, 1]),
              float(t[i, 0]), float(t[i, 1]), float(lengths[i]))
@@ -168,7 +169,7 @@ class Hull:
             ("vertices", v), ("r_max", float(np.max(radii))),
             ("perimeter", float(np.sum(lengths))), ("area", float(ring.area)),
             ("edge_lengths", lengths), ("tangents", t), ("normals", n),
-            ("_edges", edges), ("_vertex_normals", vn),
+            ("_edges", edges), ("_next", nxt), ("_vertex_normals", vn),
         ):
             object.__setattr__(self, name, value)
 
@@ -266,7 +267,7 @@ class Hull:
         results equal the one-point form bit for bit."""
         p = np.asarray(points, dtype=float).reshape(-1, 2)
         v = self.vertices
-        nxt = np.roll(v, -1, axis=0)
+        nxt = self._next
         t = self.tangents
         rx = p[:, 0:1] - v[:, 0]  # (N, K)
         ry = p[:, 1:2] - v[:, 1]
