@@ -39,6 +39,7 @@ __all__ = [
     "RadioSection",
     "SitlSection",
     "RunSection",
+    "KinematicSection",
     "load_config",
     "parse_config",
     "apply_overrides",
@@ -244,6 +245,50 @@ class RunSection:
 
 
 @dataclass(frozen=True, slots=True)
+class KinematicSection:
+    """The paper's kinematic model (``tugswarm paper``, ``tugswarm study``): robots integrate the control
+    law in the barge body frame, no boat dynamics (:mod:`tugswarm.core.swarm`). Capture uses
+    ``controller.capture_tolerance_m``; the law is ``controller.law``."""
+
+    robots: int = 0
+    """Robots in the model; 0 = one per ``[[tugs]]`` entry, starting where that tug starts."""
+    dt_s: float = 0.05
+    """Integration step [s]."""
+    horizon_s: float = 300.0
+    """Simulated time per run [s]."""
+    speed_limit_mps: float | None = None
+    """Robot speed limit [m/s]; absent = the paper's unlimited integrator (``controller.vmax_mps`` is the tugs')."""
+    step_fraction: float = 0.25
+    """Largest step as a fraction of a robot's clearance (the no-tunnelling rule), in (0, 0.5)."""
+    stall_speed_mps: float | None = None
+    """Stop a run early once every free robot is slower than this [m/s]; absent = run to the horizon."""
+    start_centre_m: tuple[float, float] = (0.0, 0.0)
+    """Centre of the random start region, barge frame [m]."""
+    start_radii_m: tuple[float, float] = (2.0, 3.0)
+    """Inner and outer radius of the start annulus around ``start_centre_m`` [m] (inner 0: a disc)."""
+    start_spacing_m: float | None = None
+    """Smallest distance between two starting robots [m]; absent = ``field.dmin``."""
+
+    def __post_init__(self) -> None:
+        if self.robots < 0:
+            raise ValueError(f"robots: must be >= 0, got {self.robots}")
+        for name in ("dt_s", "horizon_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
+        if self.dt_s > self.horizon_s:
+            raise ValueError(f"dt_s: must not exceed horizon_s = {self.horizon_s}, got {self.dt_s}")
+        for name in ("speed_limit_mps", "stall_speed_mps", "start_spacing_m"):
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise ValueError(f"{name}: must be > 0, got {value}")
+        if not 0.0 < self.step_fraction < 0.5:
+            raise ValueError(f"step_fraction: must be in (0, 0.5), got {self.step_fraction}")
+        inner, outer = self.start_radii_m
+        if not 0.0 <= inner < outer:
+            raise ValueError(f"start_radii_m: must be [inner, outer] with 0 <= inner < outer, got {list(self.start_radii_m)}")
+
+
+@dataclass(frozen=True, slots=True)
 class FleetConfig:
     fleet: FleetSection
     origin: GeoOrigin
@@ -258,6 +303,7 @@ class FleetConfig:
     radio: RadioSection = field(default_factory=RadioSection)
     sitl: SitlSection = field(default_factory=SitlSection)
     run: RunSection = field(default_factory=RunSection)
+    kinematic: KinematicSection = field(default_factory=KinematicSection)
     source: str = "<config>"
     """The file the configuration came from (for messages)."""
 
