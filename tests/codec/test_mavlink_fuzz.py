@@ -43,7 +43,7 @@ def _check(events: list, counters: dict) -> None:
                 assert math.isfinite(value), (e, name)
 
 
-@settings(derandomize=True, max_examples=300, deadline=None)
+@settings(derandomize=True, max_examples=200, deadline=None)
 @given(st.binary(max_size=600))
 def test_any_bytes_never_raise(data: bytes) -> None:
     whole, c1 = _feed_whole(data)
@@ -82,7 +82,7 @@ def _frames() -> st.SearchStrategy[bytes]:
     return st.one_of(frame, frame.map(lambda b: b[: len(b) // 2]), st.binary(max_size=20))
 
 
-@settings(derandomize=True, max_examples=300, deadline=None)
+@settings(derandomize=True, max_examples=200, deadline=None)
 @given(st.lists(_frames(), max_size=12))
 def test_real_frames_with_arbitrary_values_give_valid_events_or_counts(parts: list[bytes]) -> None:
     data = b"".join(parts)

@@ -42,20 +42,18 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as _ml
 
 from tugswarm.codec import mavlink_decode as _dec
+from tugswarm.codec import mavlink_encode as _enc
 from tugswarm.codec.errors import DecodeError
+from tugswarm.codec.mavlink_encode import MASK_VELOCITY, MASK_VELOCITY_YAW
 from tugswarm.core.vehicle import (
-    Arm,
     Heartbeat,
     MavCmd,
     MavResult,
     RequestDataStream,
-    RequestMessage,
     RequestMessageInterval,
-    SetMode,
     VehicleCommand,
     VehicleEvent,
     VehicleHeartbeat,
-    VelocitySetpoint,
 )
 
 __all__ = [
@@ -72,10 +70,6 @@ __all__ = [
 ONBOARD_COMPID = 191
 """MAV_COMP_ID_ONBOARD_COMPUTER."""
 
-MASK_VELOCITY_YAW = 2535
-"""type_mask: use vx, vy and yaw (as the heading); ignore position, acceleration, yaw rate."""
-MASK_VELOCITY = 3559
-"""type_mask: use vx, vy only (Rover steers to atan2(vy, vx))."""
 
 DEFAULT_STREAMS: Mapping[int, float] = {
     _ml.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
@@ -306,20 +300,14 @@ class MavlinkSession:
         Raises:
             TypeError: ``command`` is not a `tugswarm.core.vehicle` command.
         """
-        builder = _ENCODERS.get(type(command))
-        if builder is None:
-            raise TypeError(f"command: not a vehicle command: {command!r}")
-        return self._pack(builder(self, command))
+        msg = _enc.build(self._mav, self.vehicle_sysid, self.vehicle_compid, self._t_last, command)
+        return self._pack(msg)
 
     def _pack(self, msg: Any) -> bytes:
         buf = msg.pack(self._mav)
         self._mav.seq = (self._mav.seq + 1) % 256  # MAVLink.send would do this; we never call send
         self._counters["sent"] += 1
         return buf
-
-    def _command_long(self, command: int, *params: float) -> Any:
-        p = [float(x) for x in params] + [0.0] * (7 - len(params))
-        return self._mav.command_long_encode(self.vehicle_sysid, self.vehicle_compid, command, 0, *p)
 
     def on_tick(self, t: float) -> list[bytes]:
         """Periodic work at time ``t`` [s]: our heartbeat when due, stream (re-)requests while linked.
@@ -385,67 +373,3 @@ class MavlinkSession:
     def stream_attempts(self) -> dict[int, int]:
         """Consecutive unsatisfied requests per stream (0 = arriving at >= half the wanted rate)."""
         return dict(self._attempts)
-
-
-def _wrap_pi(angle: float) -> float:
-    wrapped = math.fmod(angle + math.pi, 2.0 * math.pi)
-    return (wrapped + 2.0 * math.pi if wrapped < 0 else wrapped) - math.pi
-
-
-def _enc_heartbeat(s: MavlinkSession, c: Heartbeat) -> Any:
-    return s._mav.heartbeat_encode(
-        _ml.MAV_TYPE_ONBOARD_CONTROLLER, _ml.MAV_AUTOPILOT_INVALID, 0, 0, c.system_status
-    )
-
-
-def _enc_set_mode(s: MavlinkSession, c: SetMode) -> Any:
-    # param1 = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: the only bit ArduPilot looks at (reference §1.3).
-    return s._command_long(MavCmd.DO_SET_MODE, _ml.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, c.mode)
-
-
-def _enc_arm(s: MavlinkSession, c: Arm) -> Any:
-    magic = (2989 if c.arm else 21196) if c.force else 0  # GCS.h magic_force_arm(_disarm)_value
-    return s._command_long(MavCmd.COMPONENT_ARM_DISARM, 1 if c.arm else 0, magic)
-
-
-def _enc_velocity(s: MavlinkSession, c: VelocitySetpoint) -> Any:
-    mask = MASK_VELOCITY if c.yaw_ned_rad is None else MASK_VELOCITY_YAW
-    yaw = 0.0 if c.yaw_ned_rad is None else _wrap_pi(c.yaw_ned_rad)
-    return s._mav.set_position_target_global_int_encode(
-        int(s._t_last * 1000.0) & 0xFFFFFFFF,  # ArduPilot ignores it; our own clock, for logs
-        s.vehicle_sysid, s.vehicle_compid, _ml.MAV_FRAME_GLOBAL_INT, mask,
-        0, 0, 0.0,  # lat, lon, alt: ignored (mask)
-        c.vel_north_mps, c.vel_east_mps, 0.0,  # vx north, vy east, vz
-        0.0, 0.0, 0.0, yaw, 0.0,
-    )
-
-
-def _enc_interval(s: MavlinkSession, c: RequestMessageInterval) -> Any:
-    if c.interval_s < 0:
-        interval_us = -1.0  # stop
-    elif c.interval_s == 0:
-        interval_us = 0.0  # the autopilot's default rate
-    else:
-        interval_us = max(1.0, round(c.interval_s * 1e6))
-    # param3 must be 0 or ArduPilot answers DENIED (reference §3.2).
-    return s._command_long(MavCmd.SET_MESSAGE_INTERVAL, c.msg_id, interval_us)
-
-
-def _enc_request_message(s: MavlinkSession, c: RequestMessage) -> Any:
-    return s._command_long(MavCmd.REQUEST_MESSAGE, c.msg_id)
-
-
-def _enc_data_stream(s: MavlinkSession, c: RequestDataStream) -> Any:
-    return s._mav.request_data_stream_encode(s.vehicle_sysid, s.vehicle_compid, c.stream_id, c.rate_hz,
-                                             1 if c.start else 0)
-
-
-_ENCODERS: dict[type, Callable[[MavlinkSession, Any], Any]] = {
-    Heartbeat: _enc_heartbeat,
-    SetMode: _enc_set_mode,
-    Arm: _enc_arm,
-    VelocitySetpoint: _enc_velocity,
-    RequestMessageInterval: _enc_interval,
-    RequestMessage: _enc_request_message,
-    RequestDataStream: _enc_data_stream,
-}

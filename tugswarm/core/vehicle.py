@@ -12,7 +12,8 @@ from true north, exactly what MAVLink carries; turn it into the world frame's EN
 
 Rules:
 1. Every inbound value carries ``t``: the receive time in seconds (monotonic, or sim seconds under a
-   sim clock) stamped by the shell. ``time_boot_s`` is the autopilot's own clock, for ordering only.
+   sim clock) stamped by the shell. ``time_boot_s`` is the autopilot's time since boot in seconds
+   (wraps after 49.7 days), for ordering only.
 2. Values validate on construction (a NaN position cannot exist); the codec rejects and counts bad
    input before it gets here, so a ``ValueError`` from these constructors in the codec is a bug.
 3. Pure: no pymavlink, no I/O (tests/test_architecture.py).
@@ -140,7 +141,6 @@ class VehicleHeartbeat:
     """HEARTBEAT from the autopilot component (1 Hz). Link health is judged from these."""
 
     t: float
-    """Receive time [s]."""
     sysid: int
     """MAVLink system id of the sender."""
     vehicle_type: int
@@ -171,7 +171,6 @@ class GlobalPosition:
     """GLOBAL_POSITION_INT: the autopilot's fused position and ground velocity."""
 
     t: float
-    """Receive time [s]."""
     time_boot_s: float
     """Autopilot time since boot [s] (wraps after 49.7 days)."""
     lat_deg: float
@@ -207,7 +206,6 @@ class GpsRaw:
     """GPS_RAW_INT: the raw receiver solution (not the EKF). Position fields are None without a fix."""
 
     t: float
-    """Receive time [s]."""
     time_s: float
     """Receiver timestamp [s] (UNIX epoch or time since boot, as the autopilot fills it)."""
     fix_type: int
@@ -256,9 +254,7 @@ class Attitude:
     """ATTITUDE: the AHRS orientation. ``yaw_ned_rad`` is the compass heading in (-pi, pi]."""
 
     t: float
-    """Receive time [s]."""
     time_boot_s: float
-    """Autopilot time since boot [s]."""
     roll_rad: float
     """Roll [rad]."""
     pitch_rad: float
@@ -278,7 +274,6 @@ class SysStatus:
     """SYS_STATUS: sensor health bits and battery. Bits are ``MAV_SYS_STATUS_SENSOR`` values."""
 
     t: float
-    """Receive time [s]."""
     sensors_present: int
     sensors_enabled: int
     sensors_health: int
@@ -317,7 +312,6 @@ class EkfStatus:
     """EKF_STATUS_REPORT (ardupilotmega): EKF solution flags and normalised innovation variances."""
 
     t: float
-    """Receive time [s]."""
     flags: int
     """``EKF_STATUS_FLAGS`` bits (0x37F = everything good in SITL)."""
     velocity_variance: float
@@ -343,9 +337,7 @@ class VehicleTime:
     """SYSTEM_TIME: pairs the autopilot's boot clock with the receive time."""
 
     t: float
-    """Receive time [s]."""
     time_boot_s: float
-    """Autopilot time since boot [s]."""
     time_unix_s: float | None
     """Autopilot UNIX time [s]; None when the autopilot has no wall clock yet."""
 
@@ -360,7 +352,6 @@ class CommandAck:
     """COMMAND_ACK addressed to us (or broadcast). ``command`` is a MAV_CMD id, ``result`` a `MavResult`."""
 
     t: float
-    """Receive time [s]."""
     command: int
     result: int
 
@@ -378,7 +369,6 @@ class StatusText:
     """STATUSTEXT (chunks reassembled). ``severity`` is MAV_SEVERITY: 0 EMERGENCY .. 7 DEBUG."""
 
     t: float
-    """Receive time [s] of the last chunk."""
     severity: int
     text: str
 
@@ -391,9 +381,7 @@ class AttachmentReport:
     """NAMED_VALUE_INT ``TS_ATTACH`` from the magnet sensor (architecture.md): 1 attached, 0 free."""
 
     t: float
-    """Receive time [s]."""
     time_boot_s: float
-    """Autopilot time since boot [s]."""
     attached: bool
 
     def __post_init__(self) -> None:
