@@ -1,0 +1,192 @@
+"""From estimates to what a Rover boat can do: the field velocity, then a heading and a forward speed.
+
+The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b``, yaw ``psi_b``:
+
+1. Barge frame: ``r_i = R(-psi_b) (p_i - p_b)``, and likewise every neighbour the sensing model
+   admits (neighbours.py: within the field's range of our estimate).
+2. The configured law (laws.py) gives the body-frame velocity ``u_i``; for the paper's law that is
+   ``u_i = -k grad_i phi_i`` (eq. 11), evaluated with the scalar `field.potential` (the batched law
+   costs milliseconds per call for one robot; a test checks the two agree).
+3. World frame: ``v = R(psi_b) u_i`` plus, when ``barge_feedforward``, the velocity of the barge's
+   material point under the tug, ``v_b + r_b x (p_i - p_b)``. The paper's object is fixed; a
+   drifting or towed barge is not, and without the feed-forward the field would chase it with a
+   lag proportional to its speed (the field is a position law in the barge frame, so ``dr/dt = u``
+   holds only if the tug also moves with the frame).
+4. Speed limit: ``|v| <= vmax`` (scaled, direction kept).
+5. What the boat can do. ArduPilot Rover does not track a 2-D velocity: it turns a velocity target
+   into a *heading* and a *forward speed* (reference §2.3), and a boat moves along its heading.
+   So the field velocity ``v`` becomes:
+
+   - heading ``psi_cmd``: the direction of ``v`` (direction of travel) when ``|v| >=
+     heading_hold_speed``; below that, the tug's *current* heading (a near-zero vector has no
+     meaningful direction, and Rover steers a zero vector to north);
+   - forward speed ``s = max(0, v . h)``, with ``h`` the unit vector of the tug's *current*
+     heading: the part of the field velocity the boat can deliver right now. It is ``|v|`` when
+     the tug points where the field wants, falls off as ``cos`` of the heading error, and is 0
+     beyond 90 deg: a tug facing away turns first (on its skid-steer thrusters, at Rover's own
+     turn-rate and lateral-acceleration limits, ATC_STR_RAT_MAX / ATC_TURN_MAX_G) instead of
+     driving off along the wrong line or reversing. Since the field velocity is bounded by
+     ``vmax`` and ``s <= |v|``, the tug never moves faster than the field asks, in any direction.
+
+   The commanded velocity is ``s`` along ``psi_cmd``.
+
+How it is put on the wire (``VelocitySetpoint``): Rover's velocity + yaw target (type_mask 2535)
+*reverses* (speed negated) whenever the north component ``vx`` is negative, whatever the frame
+(GCS_MAVLink_Rover.cpp: "we are using the x-axis velocity to determine direction"; the SITL emulates
+it). A velocity pointing south with an explicit yaw therefore makes a boat point south and back up
+north. A velocity-only target (3559) steers to ``atan2(vy, vx)`` at ``+|v|``: exactly our heading,
+forward. So by default a moving setpoint carries no yaw (its direction *is* the heading), and only a
+zero-speed setpoint carries the explicit yaw ``psi_cmd`` (speed 0 cannot reverse). Either way the
+heading is never north by accident. ``always_send_yaw`` sends the yaw on every setpoint, for a codec
+that encodes Rover's quirk itself.
+
+Pure: numpy and math only. Textbook letters are allowed in this module.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tugswarm.core.estimator import BargeEstimate, OwnEstimate
+from tugswarm.core.field import potential
+from tugswarm.core.field_params import FieldParams
+from tugswarm.core.frames import rotate
+from tugswarm.core.geometry import Hull
+from tugswarm.core.laws import ControlLaw, PaperLaw
+
+__all__ = ["ControlParams", "ControlOutput", "body_frame", "law_velocity", "field_velocity", "boat_command", "compute"]
+
+_ZERO_SPEED_MPS = 1e-4
+"""Below this the speed is sent as zero: float32 on the wire gives a vector that small no reliable direction."""
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ControlParams:
+    """How the field velocity is limited and turned into a boat command."""
+
+    vmax_mps: float = 0.3
+    """Speed limit of the commanded velocity [m/s]."""
+    heading_hold_speed_mps: float = 0.03
+    """Below this field speed the tug keeps its current heading [m/s]."""
+    barge_feedforward: bool = True
+    """Add the barge's velocity under the tug (module doc, step 3)."""
+    always_send_yaw: bool = False
+    """Put the explicit yaw on every setpoint (module doc: only safe if the codec handles Rover's vx < 0 reversal)."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.vmax_mps) and self.vmax_mps > 0):
+            raise ValueError(f"vmax_mps: must be > 0, got {self.vmax_mps!r}")
+        if not (math.isfinite(self.heading_hold_speed_mps) and self.heading_hold_speed_mps >= 0):
+            raise ValueError(f"heading_hold_speed_mps: must be >= 0, got {self.heading_hold_speed_mps!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class ControlOutput:
+    """One control evaluation (world frame, SI). ``valid`` is False if any number is not finite."""
+
+    velocity_mps: np.ndarray
+    """(2,) the commanded velocity: ``speed_mps`` along ``yaw_rad``."""
+    speed_mps: float
+    """Forward speed [m/s], >= 0."""
+    yaw_rad: float
+    """Commanded heading as ENU yaw [rad]."""
+    field_velocity_mps: np.ndarray
+    """(2,) the limited field velocity before the boat mapping."""
+    phi: float
+    """The potential at the tug."""
+    body_position_m: np.ndarray
+    """(2,) the tug in the barge frame."""
+    clearance_m: float
+    """Hull clearance of the tug's disc (signed distance to the outline minus robot_radius) [m]."""
+    neighbours_used: int
+    valid: bool
+
+
+def body_frame(points_world: np.ndarray, barge: BargeEstimate) -> np.ndarray:
+    """``r = R(-psi_b) (p - p_b)`` for points of shape (..., 2)."""
+    return rotate(np.asarray(points_world, dtype=float) - barge.position_m, -barge.yaw_rad)
+
+
+def law_velocity(law: ControlLaw, r_i: np.ndarray, r_n: np.ndarray, hull: Hull, params: FieldParams) -> tuple[np.ndarray, float]:
+    """Body-frame velocity of robot ``r_i`` with neighbours ``r_n`` (M, 2), and its potential.
+
+    The paper's law is evaluated with the scalar field (exactly ``-k grad phi``, then the law's own
+    saturation); any other law through its batched `velocities`, own tug first.
+    """
+    phi, grad = potential(r_i, r_n, hull, params)
+    if isinstance(law, PaperLaw):
+        u = -params.k * grad
+        limit = law.speed_limit_mps
+        speed = math.hypot(u[0], u[1])
+        if limit is not None and speed > limit:
+            u = u * (limit / speed)
+        return u, phi
+    positions = np.vstack([r_i.reshape(1, 2), np.asarray(r_n, dtype=float).reshape(-1, 2)])
+    u = law.velocities(positions, np.zeros(len(positions), dtype=bool), hull, params)[0]
+    return np.asarray(u, dtype=float), phi
+
+
+def field_velocity(
+    own_position_m: np.ndarray,
+    neighbours_m: np.ndarray,
+    barge: BargeEstimate,
+    hull: Hull,
+    field: FieldParams,
+    law: ControlLaw,
+    params: ControlParams,
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """The limited world-frame field velocity, the potential, and the tug's body-frame position."""
+    r_i = body_frame(own_position_m, barge)
+    r_n = body_frame(neighbours_m, barge) if len(neighbours_m) else np.zeros((0, 2))
+    u, phi = law_velocity(law, r_i, r_n, hull, field)
+    v = rotate(u, barge.yaw_rad)
+    if params.barge_feedforward:
+        d = np.asarray(own_position_m, dtype=float) - barge.position_m
+        v = v + barge.velocity_mps + barge.yaw_rate_radps * np.array([-d[1], d[0]])
+    speed = math.hypot(v[0], v[1])
+    if speed > params.vmax_mps:
+        v = v * (params.vmax_mps / speed)
+    return v, phi, r_i
+
+
+def boat_command(v: np.ndarray, current_yaw_rad: float, params: ControlParams) -> tuple[float, float]:
+    """``(forward speed, heading as ENU yaw)`` for field velocity ``v`` (module doc, step 5)."""
+    vx, vy = float(v[0]), float(v[1])
+    speed = math.hypot(vx, vy)
+    yaw_cmd = math.atan2(vy, vx) if speed >= params.heading_hold_speed_mps and speed > 0.0 else current_yaw_rad
+    along = vx * math.cos(current_yaw_rad) + vy * math.sin(current_yaw_rad)
+    forward = min(max(along, 0.0), speed)
+    return (forward if forward >= _ZERO_SPEED_MPS else 0.0), yaw_cmd
+
+
+def compute(
+    own: OwnEstimate,
+    barge: BargeEstimate,
+    neighbours_m: np.ndarray,
+    hull: Hull,
+    field: FieldParams,
+    law: ControlLaw,
+    params: ControlParams,
+) -> ControlOutput:
+    """Evaluate the field for ``own`` and turn it into a boat command."""
+    v, phi, r_i = field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params)
+    speed, yaw = boat_command(v, own.yaw_rad, params)
+    cmd = np.array([speed * math.cos(yaw), speed * math.sin(yaw)])
+    clearance = float(hull.signed_distance(r_i)) - field.robot_radius
+    numbers = (speed, yaw, phi, clearance, float(cmd[0]), float(cmd[1]), float(v[0]), float(v[1]))
+    valid = all(math.isfinite(x) for x in numbers) and speed <= params.vmax_mps * (1 + 1e-9)
+    return ControlOutput(
+        velocity_mps=cmd,
+        speed_mps=speed,
+        yaw_rad=yaw,
+        field_velocity_mps=v,
+        phi=phi,
+        body_position_m=r_i,
+        clearance_m=clearance,
+        neighbours_used=len(neighbours_m),
+        valid=valid,
+    )
+
