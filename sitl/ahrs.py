@@ -1,0 +1,104 @@
+"""The emulated autopilot's navigation solution, built from the world's GPS and compass readings.
+
+ArduPilot's EKF3 fuses each GPS fix at its measurement time (the receiver's lag is a known parameter)
+and predicts forward with the IMU. This stand-in does the same with what the SITL sensors give: the
+latest fix's position (world ENU) is propagated from its measurement time ``t_s`` to now with the fix's
+velocity, rotated by the heading change since the fix (what the IMU would tell it); the heading is the
+latest compass yaw propagated with the gyro rate. No covariance is kept: EKF_STATUS_REPORT reports the
+SITL "perfect AHRS" flags, as ArduPilot's own SITL does.
+
+The output is ArduPilot's view (:class:`sitl.autopilot.NavState`: NED, compass yaw, clockwise turn
+rate); the ENU -> NED and yaw -> compass conversions are the ones in :mod:`tugswarm.core.frames`.
+
+Pure.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sitl.autopilot import NavState
+from tugswarm.core.frames import enu_to_ned, wrap_pi, yaw_to_compass
+
+__all__ = ["Ahrs", "GpsFix"]
+
+_HORIZON_S = 1.0  # a fix older than this is no longer good enough to navigate on (no fix)
+
+
+@dataclass(frozen=True, slots=True)
+class GpsFix:
+    """The latest raw GPS fix, kept for GPS_RAW_INT (NED, SI)."""
+
+    t_s: float
+    north_m: float
+    east_m: float
+    vel_n_mps: float
+    vel_e_mps: float
+    h_acc_m: float
+
+
+class Ahrs:
+    """Dead-reckoning navigation filter for one body (a tug autopilot or the barge tracker)."""
+
+    __slots__ = ("gps", "_yaw_enu", "_yaw_t", "_rate_enu", "_gps_yaw_enu", "_cache_t", "_cache")
+
+    def __init__(self) -> None:
+        self.gps: GpsFix | None = None
+        self._yaw_enu: float | None = None
+        self._yaw_t = 0.0
+        self._rate_enu = 0.0
+        self._gps_yaw_enu = 0.0
+        self._cache_t = math.nan
+        self._cache: NavState | None = None
+
+    def update_gps(self, t_s: float, x_m: float, y_m: float, vx_mps: float, vy_mps: float, h_acc_m: float) -> None:
+        """A GPS fix measured at ``t_s`` (world ENU position and velocity)."""
+        north, east = enu_to_ned(x_m, y_m)
+        vel_n, vel_e = enu_to_ned(vx_mps, vy_mps)
+        self.gps = GpsFix(t_s, north, east, vel_n, vel_e, h_acc_m)
+        self._gps_yaw_enu = self._yaw_at(t_s)
+        self._cache_t = math.nan
+
+    def update_compass(self, t_s: float, yaw_enu_rad: float, yaw_rate_enu_rps: float) -> None:
+        """A compass heading (ENU yaw) and gyro yaw rate (CCW positive) measured at ``t_s``."""
+        self._yaw_enu = yaw_enu_rad
+        self._yaw_t = t_s
+        self._rate_enu = yaw_rate_enu_rps
+        self._cache_t = math.nan
+
+    def _yaw_at(self, t: float) -> float:
+        if self._yaw_enu is None:
+            return 0.0
+        return self._yaw_enu + self._rate_enu * (t - self._yaw_t)
+
+    @property
+    def ready(self) -> bool:
+        """Attitude known (a compass reading arrived)."""
+        return self._yaw_enu is not None
+
+    def nav(self, t: float) -> NavState | None:
+        """The solution predicted to ``t``; None until both a compass reading and a GPS fix arrived."""
+        if t == self._cache_t:
+            return self._cache
+        gps = self.gps
+        if gps is None or self._yaw_enu is None:
+            return None
+        yaw_enu = self._yaw_at(t)
+        turn = yaw_enu - self._gps_yaw_enu  # ENU: CCW; in the NE plane that is a clockwise-negative turn
+        c, s = math.cos(turn), math.sin(turn)
+        # rotate the fix's NED velocity by the heading change (a CCW turn in ENU is -turn in NED)
+        vel_n = c * gps.vel_n_mps + s * gps.vel_e_mps
+        vel_e = -s * gps.vel_n_mps + c * gps.vel_e_mps
+        age = t - gps.t_s
+        nav = NavState(
+            north_m=gps.north_m + vel_n * age,
+            east_m=gps.east_m + vel_e * age,
+            vel_n_mps=vel_n,
+            vel_e_mps=vel_e,
+            yaw_rad=wrap_pi(yaw_to_compass(wrap_pi(yaw_enu))),
+            yaw_rate_rad_s=-self._rate_enu,
+            fix=age <= _HORIZON_S,
+        )
+        self._cache_t, self._cache = t, nav
+        return nav

@@ -1,0 +1,146 @@
+"""The SITL composition: one world, one emulated Rover per tug, one barge tracker, stepped by sim time.
+
+Per physics step (``world.dt``, 100 Hz by default): the sensor readings that became available go into
+each body's :class:`~sitl.ahrs.Ahrs`; on autopilot loop steps (SCHED_LOOP_RATE, Rover's default 50 Hz)
+each autopilot gets its navigation solution and runs one loop, and its (left, right) mixer output
+becomes the world's held motor command; the world advances one step; attachment changes go to the
+vehicles (TS_ATTACH). MAVLink traffic is the caller's: :meth:`Sim.receive` and :meth:`Sim.poll` per
+vehicle index (tugs 0..N-1 in config order, the barge tracker N), exactly the server's port order.
+
+World ENU to ArduPilot's NED happens in :class:`~sitl.ahrs.Ahrs` (through :mod:`tugswarm.core.frames`).
+
+Pure-ish: no clock, socket or global randomness (the world's noise comes from the seed); it holds
+mutable simulation state.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Hashable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.ahrs import Ahrs
+from sitl.autopilot import Autopilot
+from sitl.barge import BargeParams
+from sitl.environment import EnvironmentParams
+from sitl.params import AutopilotParams, ParamTable
+from sitl.sensors import BARGE
+from sitl.telemetry import Geo
+from sitl.vehicle import Vehicle
+from sitl.world import World
+from tugswarm.core.frames import GeoOrigin
+
+__all__ = ["Sim", "SimOptions"]
+
+
+@dataclass(frozen=True, slots=True)
+class SimOptions:
+    """SITL settings that are not part of the fleet config (yet)."""
+
+    loop_hz: float = 50.0
+    """Autopilot loop rate (Rover's SCHED_LOOP_RATE default); telemetry is polled at this rate too."""
+    boot_s: float = 1.0
+    """How long each autopilot stays in INITIALISING."""
+    client_timeout_s: float = 10.0
+    unix_epoch_s: float = 0.0
+    """Wall-clock time at sim time 0 for SYSTEM_TIME (the impure caller reads the clock)."""
+    param_overrides: tuple[tuple[str, float], ...] = ()
+    """ArduPilot parameters (NAME, value) applied to every tug autopilot (a ``.parm`` list)."""
+    environment: EnvironmentParams | None = None
+
+
+class Sim:
+    """World + autopilots + vehicles. Build with :meth:`from_config` or directly.
+
+    Args:
+        world: the physics world (its tug order is the vehicle order).
+        origin: the fleet origin.
+        sysids: MAVLink system ids of the tugs, then the barge tracker's.
+        options: see :class:`SimOptions`.
+
+    Raises:
+        ValueError: the sysids do not match the world (one per tug plus the tracker), or a parameter
+            override names an unknown parameter.
+    """
+
+    def __init__(self, world: World, origin: GeoOrigin, sysids: Sequence[int], options: SimOptions | None = None) -> None:
+        opts = options or SimOptions()
+        if len(sysids) != world.n_tugs + 1:
+            raise ValueError(f"sysids: need {world.n_tugs + 1} (tugs + barge tracker), got {len(sysids)}")
+        self.world = world
+        self.options = opts
+        self.n = world.n_tugs
+        geo = Geo(origin)
+        self.ahrs = [Ahrs() for _ in range(self.n + 1)]
+        self.autopilots: list[Autopilot] = []
+        self.vehicles: list[Vehicle] = []
+        for i, sysid in enumerate(sysids):
+            tracker = i == self.n
+            table = ParamTable(AutopilotParams(sysid=int(sysid)), () if tracker else opts.param_overrides)
+            ap = Autopilot(table, boot_s=opts.boot_s, tracker=tracker)
+            self.autopilots.append(ap)
+            self.vehicles.append(Vehicle(ap, self.ahrs[i], geo, client_timeout_s=opts.client_timeout_s,
+                                         unix_epoch_s=opts.unix_epoch_s))
+        self._loop_every = max(1, round(1.0 / (opts.loop_hz * world.dt)))
+        self._cmd = np.zeros((self.n, 2))
+        self._attached = np.zeros(self.n, dtype=bool)
+        self._feed_sensors()
+
+    @classmethod
+    def from_config(cls, cfg, seed: int | None = None, options: SimOptions | None = None) -> Sim:
+        """Build from a :class:`tugswarm.config.FleetConfig` (start poses, hull, sysids, physics rate)."""
+        opts = options or SimOptions(client_timeout_s=cfg.sitl.client_timeout_s)
+        poses = [(t.start_xy_m[0], t.start_xy_m[1], math.radians(t.start_yaw_deg)) for t in cfg.tugs]
+        barge = (cfg.barge.start_xy_m[0], cfg.barge.start_xy_m[1], math.radians(cfg.barge.start_yaw_deg))
+        world = World.create(tug_start_poses=poses, barge_start_pose=barge,
+                             barge_params=BargeParams.flat_box(cfg.hull), env_params=opts.environment,
+                             seed=cfg.fleet.seed if seed is None else seed, physics_hz=cfg.sitl.physics_hz)
+        return cls(world, cfg.origin, [t.sysid for t in cfg.tugs] + [cfg.barge.sysid], opts)
+
+    @property
+    def t(self) -> float:
+        return self.world.t
+
+    def _feed_sensors(self) -> None:
+        for reading in self.world.sensor_readings() + self.world.barge_sensor_readings():
+            ahrs = self.ahrs[self.n if reading.source == BARGE else reading.source]
+            if hasattr(reading, "x_m"):
+                ahrs.update_gps(reading.t_s, reading.x_m, reading.y_m, reading.vx_mps, reading.vy_mps,
+                                reading.h_acc_m)
+            else:
+                ahrs.update_compass(reading.t_s, reading.yaw_rad, reading.yaw_rate_rps)
+
+    def step(self) -> None:
+        """One physics step (autopilots run on every ``loop_every``-th step, as at SCHED_LOOP_RATE)."""
+        world = self.world
+        t = world.t
+        if world.step_count % self._loop_every == 0:
+            dt_loop = self._loop_every * world.dt
+            cmd = self._cmd
+            for i, ap in enumerate(self.autopilots):
+                nav = self.ahrs[i].nav(t)
+                if nav is not None:
+                    ap.update_nav(nav)
+                out = ap.step(t, dt_loop)
+                if i < self.n:
+                    cmd[i, 0], cmd[i, 1] = out
+        world.step(self._cmd)
+        self._feed_sensors()
+        attached = world.attached
+        if not np.array_equal(attached, self._attached):
+            for i in np.flatnonzero(attached != self._attached):
+                self.vehicles[i].set_attached(bool(attached[i]))
+            self._attached = attached
+
+    @property
+    def is_loop_step(self) -> bool:
+        """True when the next :meth:`step` runs the autopilots (poll telemetry right after it)."""
+        return self.world.step_count % self._loop_every == 0
+
+    def receive(self, index: int, data: bytes, client: Hashable) -> None:
+        self.vehicles[index].receive(data, client, self.world.t)
+
+    def poll(self, index: int) -> list[tuple[Hashable, bytes]]:
+        return self.vehicles[index].poll(self.world.t)
