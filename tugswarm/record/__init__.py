@@ -1,1 +1,52 @@
-"""record package."""
+"""Mission logs (MCAP) and MAVLink telemetry logs (.tlog) of tug daemons: what replay re-runs.
+
+- `tugswarm.record.records`: the inbound/outbound record types the pump moves and the log stores.
+- `tugswarm.record.mcaplog`: `MissionLogWriter` / `MissionLogReader` (strict, crash-tolerant).
+- `tugswarm.record.tlog`: `TlogWriter` (the QGroundControl/MAVProxy .tlog format).
+- `tugswarm.record.recorder`: `MissionRecorder`, the pump sink a daemon uses to write both.
+- `tugswarm.record.canonical`: canonical JSON of the core's outputs (exact comparison).
+
+Layout of a run directory and the channel list: ``docs/logs.md``.
+"""
+
+from __future__ import annotations
+
+from tugswarm.record.mcaplog import CorruptLogError, LogHeader, MissionLogReader, MissionLogWriter, read_mission_log
+from tugswarm.record.records import (
+    CoreError,
+    CoreOut,
+    Inbound,
+    LogOut,
+    LogRecord,
+    MavlinkIn,
+    MavlinkOut,
+    Outbound,
+    TickIn,
+    ZenohIn,
+    ZenohOut,
+)
+from tugswarm.record.recorder import MissionRecorder, tug_log_paths
+from tugswarm.record.tlog import TlogWriter, read_tlog
+
+__all__ = [
+    "CorruptLogError",
+    "LogHeader",
+    "MissionLogReader",
+    "MissionLogWriter",
+    "read_mission_log",
+    "CoreError",
+    "CoreOut",
+    "Inbound",
+    "LogOut",
+    "LogRecord",
+    "MavlinkIn",
+    "MavlinkOut",
+    "Outbound",
+    "TickIn",
+    "ZenohIn",
+    "ZenohOut",
+    "MissionRecorder",
+    "tug_log_paths",
+    "TlogWriter",
+    "read_tlog",
+]

@@ -1,0 +1,92 @@
+"""`MissionRecorder`: the sink `tugswarm.loop.pump` tees every record into (mission log + tlog).
+
+A daemon creates one per run and passes it to the pump as ``sink``; the pump calls
+`MissionRecorder.input` *before* the core sees an inbound record (so a record that crashes the core
+is in the log), `MissionRecorder.outputs` after, and `MissionRecorder.error` if the core raised.
+MAVLink bytes in both directions also go to the ``.tlog``.
+
+Impure (files). The run-directory layout it writes into is in ``docs/logs.md``:
+``RUN_DIR/tugs/<id>/mission.mcap`` and ``RUN_DIR/tugs/<id>/telemetry.tlog``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from tugswarm.record.mcaplog import LogHeader, MissionLogWriter
+from tugswarm.record.records import CoreError, Inbound, MavlinkIn, MavlinkOut
+from tugswarm.record.tlog import TlogWriter
+
+if TYPE_CHECKING:
+    from tugswarm.loop import Step
+
+__all__ = ["MissionRecorder", "tug_log_paths"]
+
+
+def tug_log_paths(run_dir: str | Path, tug_id: str, restart: int = 0) -> tuple[Path, Path]:
+    """``(mission.mcap, telemetry.tlog)`` of a tug in a run directory (``mission-<n>`` after restart n)."""
+    base = Path(run_dir) / "tugs" / tug_id
+    suffix = "" if restart == 0 else f"-{restart}"
+    return base / f"mission{suffix}.mcap", base / f"telemetry{suffix}.tlog"
+
+
+class MissionRecorder:
+    """Writes one tug's mission log and telemetry log.
+
+    Args:
+        mission_path: the ``.mcap`` to create.
+        header: the log header (tug id, resolved config, seed, versions, epoch offset).
+        tlog_path: the ``.tlog`` to create, or None for no telemetry log.
+        chunk_size, flush_interval_s: see `MissionLogWriter`.
+    """
+
+    def __init__(self, mission_path: str | Path, header: LogHeader, tlog_path: str | Path | None = None, *,
+                 chunk_size: int = 32 * 1024, flush_interval_s: float = 1.0) -> None:
+        Path(mission_path).parent.mkdir(parents=True, exist_ok=True)
+        self.log = MissionLogWriter(mission_path, header, chunk_size=chunk_size, flush_interval_s=flush_interval_s)
+        self.tlog: TlogWriter | None = None
+        if tlog_path is not None:
+            Path(tlog_path).parent.mkdir(parents=True, exist_ok=True)
+            self.tlog = TlogWriter(tlog_path, epoch_offset_s=header.epoch_offset_s)
+
+    @classmethod
+    def in_run_dir(cls, run_dir: str | Path, header: LogHeader, restart: int = 0, **kw: float) -> MissionRecorder:
+        """A recorder at the standard place of ``header.tug_id`` in ``run_dir``."""
+        mission, tlog = tug_log_paths(run_dir, header.tug_id, restart)
+        return cls(mission, header, tlog, **kw)  # type: ignore[arg-type]
+
+    def input(self, record: Inbound) -> None:
+        """Record an inbound record before the core handles it."""
+        self.log.write(record)
+        if self.tlog is not None and isinstance(record, MavlinkIn):
+            self.tlog.write_rx(record.t, record.data)
+
+    def outputs(self, step: Step) -> None:
+        """Record everything one inbound record produced."""
+        for out in step.outputs:
+            self.log.write(out)
+            if self.tlog is not None and isinstance(out, MavlinkOut):
+                self.tlog.write_tx(out.t, out.data)
+
+    def error(self, record: Inbound, exc: BaseException) -> None:
+        """Record that the core raised on ``record`` (the shell then stops, house rule 8)."""
+        self.log.write(CoreError(record.t, f"{type(exc).__name__}: {exc}"))
+        self.flush()
+
+    def flush(self) -> None:
+        self.log.flush()
+        if self.tlog is not None:
+            self.tlog.flush()
+
+    def close(self) -> None:
+        """Finish both files (idempotent); a daemon calls it on every exit path."""
+        self.log.close()
+        if self.tlog is not None:
+            self.tlog.close()
+
+    def __enter__(self) -> MissionRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
