@@ -154,7 +154,7 @@ def _local(
         if d <= dmin:
             t = dmin - d
             gamma += nu * t**3
-            w = -3.0 * nu * t**2
+            w = -3.0 * nu * (t * t)
             gx += w * sx
             gy += w * sy
 

@@ -69,7 +69,7 @@ class FieldParams:
     """Disc radius ``rho`` of each tug (m); 0 is the paper's point robot."""
 
     ds2: float = field(init=False, repr=False, compare=False)
-    """``ds**2`` (precomputed for the hot path)."""
+    """``ds * ds`` (precomputed for the hot path)."""
     b_scale: float = field(init=False, repr=False, compare=False)
     """``(1 + ds**4) / ds**4``, the normalisation of ``b``."""
 
@@ -99,7 +99,7 @@ class FieldParams:
                 "workspace_radius", f"must be > 0, got {values['workspace_radius']}"
             )
         ds4 = values["ds"] ** 4
-        object.__setattr__(self, "ds2", values["ds"] ** 2)
+        object.__setattr__(self, "ds2", values["ds"] * values["ds"])
         object.__setattr__(self, "b_scale", (1.0 + ds4) / ds4)
 
     @property

@@ -47,7 +47,7 @@ def obstacle_function(d: Any, ds: float) -> tuple[np.ndarray, np.ndarray]:
     also clamped at 0 from below, against rounding just above ``d = 0``.
     """
     d = np.asarray(d, dtype=float)
-    ds2 = ds**2
+    ds2 = ds * ds
     ds4 = ds**4
     scale = (1.0 + ds4) / ds4
     u = d * d - ds2
@@ -71,7 +71,7 @@ def pair_cost(d: Any, dmin: float, nu: float) -> tuple[np.ndarray, np.ndarray]:
     t = dmin - d
     active = d <= dmin
     c = np.where(active, nu * t**3, 0.0)
-    dc = np.where(active, -3.0 * nu * t**2, 0.0)
+    dc = np.where(active, -3.0 * nu * (t * t), 0.0)
     return c, dc
 
 
@@ -105,10 +105,10 @@ def distance_term_from(
     e = sd - robot_radius
     value = e * e
     big = np.abs(sd) >= SD_TINY
-    with np.errstate(invalid="ignore", divide="ignore"):
-        coef = 2.0 * (e / sd)
     diff = pts - proj.point
-    grad = np.where(big[:, None], coef[:, None] * diff, (2.0 * e)[:, None] * proj.normal)
+    with np.errstate(invalid="ignore", divide="ignore"):  # the other branch covers sd ~ 0
+        coef = 2.0 * (e / sd)
+        grad = np.where(big[:, None], coef[:, None] * diff, (2.0 * e)[:, None] * proj.normal)
     return value, grad
 
 
