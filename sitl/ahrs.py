@@ -54,17 +54,18 @@ class Ahrs:
 
     def update_gps(self, t_s: float, x_m: float, y_m: float, vx_mps: float, vy_mps: float, h_acc_m: float) -> None:
         """A GPS fix measured at ``t_s`` (world ENU position and velocity)."""
-        north, east = enu_to_ned(x_m, y_m)
-        vel_n, vel_e = enu_to_ned(vx_mps, vy_mps)
-        self.gps = GpsFix(t_s, north, east, vel_n, vel_e, h_acc_m)
+        # plain floats: numpy scalars would make every later control step several times slower
+        north, east = enu_to_ned(float(x_m), float(y_m))
+        vel_n, vel_e = enu_to_ned(float(vx_mps), float(vy_mps))
+        self.gps = GpsFix(float(t_s), north, east, vel_n, vel_e, float(h_acc_m))
         self._gps_yaw_enu = self._yaw_at(t_s)
         self._cache_t = math.nan
 
     def update_compass(self, t_s: float, yaw_enu_rad: float, yaw_rate_enu_rps: float) -> None:
         """A compass heading (ENU yaw) and gyro yaw rate (CCW positive) measured at ``t_s``."""
-        self._yaw_enu = yaw_enu_rad
-        self._yaw_t = t_s
-        self._rate_enu = yaw_rate_enu_rps
+        self._yaw_enu = float(yaw_enu_rad)
+        self._yaw_t = float(t_s)
+        self._rate_enu = float(yaw_rate_enu_rps)
         self._cache_t = math.nan
 
     def _yaw_at(self, t: float) -> float:

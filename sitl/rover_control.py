@@ -80,7 +80,7 @@ class Pid:
     def reset_i(self) -> None:
         self.integrator = 0.0
 
-    def update_all(self, target: float, measurement: float, dt: float, limit: bool, *, kp: float, ki: float,
+    def update_all(self, target: float, measurement: float, dt: float, limit: bool, kp: float, ki: float,
                    kd: float, kimax: float, flt_t: float, flt_e: float, flt_d: float) -> float:
         """P + I + D output (the feed-forward is added by the caller via :meth:`ff`)."""
         if self.reset_filter_pending:
@@ -97,7 +97,8 @@ class Pid:
         if ki != 0.0 and dt > 0.0:
             # the integrator may only shrink while the output is saturated
             if not limit or (self.integrator > 0.0 > self.error) or (self.integrator < 0.0 < self.error):
-                self.integrator = constrain(self.integrator + self.error * ki * dt, -kimax, kimax)
+                i = self.integrator + self.error * ki * dt
+                self.integrator = -kimax if i < -kimax else kimax if i > kimax else i
         else:
             self.integrator = 0.0
         return self.error * kp + self.integrator + self.derivative * kd
@@ -164,26 +165,28 @@ class AttitudeControl:
     def steering_out_rate(self, p: AutopilotParams, t: float, dt: float, desired_rate: float, yaw: float,
                           yaw_rate: float, vel_n: float, vel_e: float, limits: MotorLimits) -> float:
         """Steering in about [-1, 1] for a desired turn rate [rad/s, clockwise positive]."""
-        dt = constrain(dt, 0.0, 1.0)
+        dt = 0.0 if dt < 0.0 else 1.0 if dt > 1.0 else dt
         if self._steer_turn_last_t is None or t - self._steer_turn_last_t > _TIMEOUT_S:
             self.steer_pid.reset_filter()
             self.steer_pid.reset_i()
             self.desired_turn_rate = yaw_rate
         self._steer_turn_last_t = t
+        rate = desired_rate
         if p.str_acc_max_rad_s2 > 0.0:
             change_max = p.str_acc_max_rad_s2 * dt
-            desired_rate = constrain(desired_rate, self.desired_turn_rate - change_max,
-                                     self.desired_turn_rate + change_max)
-        self.desired_turn_rate = desired_rate
-        if p.str_rat_max_rad_s > 0.0:
-            self.desired_turn_rate = constrain(self.desired_turn_rate, -p.str_rat_max_rad_s, p.str_rat_max_rad_s)
-        speed = self.forward_speed(yaw, vel_n, vel_e)
-        g_limit = max(self.turn_rate_from_lat_accel(p.turn_max_g * GRAVITY_MSS, abs(speed)), _ONE_DEG)
-        self.desired_turn_rate = constrain(self.desired_turn_rate, -g_limit, g_limit)
+            lo, hi = self.desired_turn_rate - change_max, self.desired_turn_rate + change_max
+            rate = lo if rate < lo else hi if rate > hi else rate
+        limit = p.str_rat_max_rad_s
+        if limit > 0.0:
+            rate = -limit if rate < -limit else limit if rate > limit else rate
+        speed = abs(vel_n * math.cos(yaw) + vel_e * math.sin(yaw))
+        # lateral-g limit: turn rate = a_lat / max(|v|, 1 m/s), never below 1 deg/s
+        g_limit = p.turn_max_g * GRAVITY_MSS / (speed if speed > _STEER_SPEED_MIN_MPS else _STEER_SPEED_MIN_MPS)
+        g_limit = g_limit if g_limit > _ONE_DEG else _ONE_DEG
+        self.desired_turn_rate = rate = -g_limit if rate < -g_limit else g_limit if rate > g_limit else rate
         out = self.steer_pid.update_all(
-            self.desired_turn_rate, yaw_rate, dt, limits.steer_left or limits.steer_right,
-            kp=p.str_rat_p, ki=p.str_rat_i, kd=p.str_rat_d, kimax=p.str_rat_imax,
-            flt_t=p.str_rat_fltt_hz, flt_e=p.str_rat_flte_hz, flt_d=p.str_rat_fltd_hz)
+            self.desired_turn_rate, yaw_rate, dt, limits.steer_left or limits.steer_right, p.str_rat_p,
+            p.str_rat_i, p.str_rat_d, p.str_rat_imax, p.str_rat_fltt_hz, p.str_rat_flte_hz, p.str_rat_fltd_hz)
         return out + self.steer_pid.ff(p.str_rat_ff)
 
     def speed_control_active(self, t: float) -> bool:
@@ -217,8 +220,8 @@ class AttitudeControl:
         limit = (limits.throttle_lower or limits.throttle_upper or self._throttle_limit_low
                  or self._throttle_limit_high)
         out = self.speed_pid.update_all(
-            self.desired_speed, speed, dt, limit, kp=p.speed_p, ki=p.speed_i, kd=p.speed_d, kimax=p.speed_imax,
-            flt_t=p.speed_fltt_hz, flt_e=p.speed_flte_hz, flt_d=p.speed_fltd_hz)
+            self.desired_speed, speed, dt, limit, p.speed_p, p.speed_i, p.speed_d, p.speed_imax, p.speed_fltt_hz,
+            p.speed_flte_hz, p.speed_fltd_hz)
         out += self.speed_pid.ff(p.speed_ff) + base
         self._throttle_limit_low = self._throttle_limit_high = False
         if not p.brake:
