@@ -186,19 +186,23 @@ class OwnEstimator:
         )
 
 
-def _barge_h(x: np.ndarray) -> np.ndarray:
+_H_BARGE_POSE = np.eye(3, 6)  # [x, y, yaw] out of the barge state
+
+
+def _barge_motion_h(x: np.ndarray) -> np.ndarray:
+    # World velocity of the barge origin and its yaw rate: v = R(yaw) [u, v], r.
     _px, _py, yaw, u, v, r = x
     c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([x[0], x[1], yaw, c * u - s * v, s * u + c * v, r])
+    return np.array([c * u - s * v, s * u + c * v, r])
 
 
-def _barge_H(x: np.ndarray) -> np.ndarray:
+def _barge_motion_H(x: np.ndarray) -> np.ndarray:
     _px, _py, yaw, u, v, _r = x
     c, s = math.cos(yaw), math.sin(yaw)
-    H = np.zeros((6, 6))
-    H[0, 0] = H[1, 1] = H[2, 2] = H[5, 5] = 1.0
-    H[3, 2], H[3, 3], H[3, 4] = -s * u - c * v, c, -s
-    H[4, 2], H[4, 3], H[4, 4] = c * u - s * v, s, c
+    H = np.zeros((3, 6))
+    H[0, 2], H[0, 3], H[0, 4] = -s * u - c * v, c, -s
+    H[1, 2], H[1, 3], H[1, 4] = c * u - s * v, s, c
+    H[2, 5] = 1.0
     return H
 
 
@@ -240,7 +244,14 @@ class BargeEstimator:
             x0, P0 = init()
             self.track = Track(BARGE_MODEL, x0, P0, t, p)
             return Verdict.ACCEPTED
-        return self.track.update(t, z, _barge_H, R, hx=_barge_h, angles=(2,), reinit=init)
+        # Two sequential updates, pose then motion (R is block diagonal, so this is the same
+        # estimator up to relinearisation). Keeping every innovation at <= 4 dimensions also keeps
+        # scipy's inv (inside filterpy) off OpenBLAS's threaded path, which costs milliseconds per
+        # call on a loaded 2-core machine for a 5x5 or larger matrix.
+        pose = self.track.update(t, z[0:3], _H_BARGE_POSE, R[0:3, 0:3], angles=(2,), reinit=init)
+        if pose is Verdict.ACCEPTED:
+            self.track.update(t, z[3:6], _barge_motion_H, R[3:6, 3:6], hx=_barge_motion_h)
+        return pose
 
     def estimate(self, t: float) -> BargeEstimate | None:
         """The barge predicted to ``t``; None before the first pose."""

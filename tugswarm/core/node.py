@@ -111,7 +111,7 @@ class TugCore:
         self._fix_t: float | None = None
         self._barge_msg: tuple[int, float] | None = None
         self._attach: vh.AttachmentReport | None = None
-        self._commands_seen: dict[str, tuple[int, float]] = {}
+        self._commands_seen: dict[str, tuple[float, int]] = {}  # issuer -> (t, seq) of the last acted on
         self._next: dict[str, float | None] = {"control": None, "state": None, "status": None}
         self._seq = {"state": 0, "status": 0}
         self._t = -math.inf
@@ -232,9 +232,10 @@ class TugCore:
     def _fleet_command(self, msg: FleetCommand) -> None:
         if msg.target and msg.target != self.tug_id:
             return
-        if self._commands_seen.get(msg.issuer) == (msg.seq, msg.t):
-            return  # a repeat of a command already acted on
-        self._commands_seen[msg.issuer] = (msg.seq, msg.t)
+        last = self._commands_seen.get(msg.issuer)
+        if last is not None and (msg.t, msg.seq) <= last:
+            return  # a repeat (or a late copy) of a command already acted on
+        self._commands_seen[msg.issuer] = (msg.t, msg.seq)
         if msg.kind is FleetCommandKind.START:
             self._started, self._aborted = True, False
         elif msg.kind is FleetCommandKind.ABORT:
@@ -285,8 +286,7 @@ class TugCore:
         if self._override is not None:
             triggers.add(Trigger.OVERRIDE)
         triggers.add(Trigger.LINK_UP if link_ok else Trigger.LINK_LOST)
-        faults = [c for c in conditions if c.fault]
-        triggers.add(Trigger.FAULT if faults else Trigger.HEALTHY)
+        triggers.add(Trigger.FAULT if conditions else Trigger.HEALTHY)
         if self._started and link_ok and not conditions:
             triggers.add(Trigger.READY)
         ctl = self.control

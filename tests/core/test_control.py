@@ -1,0 +1,164 @@
+"""Control: the field in the barge frame, back to the world, limited, and mapped onto a Rover boat."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tugswarm.core.control import ControlParams, body_frame, boat_command, compute, field_velocity, law_velocity
+from tugswarm.core.estimator import BargeEstimate, OwnEstimate
+from tugswarm.core.field import potential
+from tugswarm.core.geometry import Hull
+from tugswarm.core.laws import PaperLaw
+from tests.helpers import make_config
+
+CFG = make_config()
+HULL, FIELD = CFG.hull, CFG.field
+PARAMS = ControlParams(vmax_mps=0.3, heading_hold_speed_mps=0.03)
+LAW = PaperLaw()
+
+
+def _barge(x: float = 0.0, y: float = 0.0, yaw: float = 0.0, v=(0.0, 0.0), r: float = 0.0) -> BargeEstimate:
+    return BargeEstimate(t=0.0, position_m=np.array([x, y]), yaw_rad=yaw, velocity_mps=np.array(v), yaw_rate_radps=r, cov=np.eye(3) * 1e-4)
+
+
+def _own(x: float, y: float, yaw: float = 0.0) -> OwnEstimate:
+    return OwnEstimate(t=0.0, position_m=np.array([x, y]), velocity_mps=np.zeros(2), yaw_rad=yaw, yaw_rate_radps=0.0,
+                       position_cov_m2=np.eye(2) * 1e-4, heading_known=True)
+
+
+def _rot(a: float) -> np.ndarray:
+    return np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+
+
+def test_body_frame_is_r_of_minus_psi_times_offset() -> None:
+    barge = _barge(10.0, 5.0, math.pi / 2)
+    np.testing.assert_allclose(body_frame(np.array([10.0, 7.0]), barge), [2.0, 0.0], atol=1e-12)
+
+
+def test_scalar_paper_law_equals_the_batched_law() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        pts = rng.uniform(-4, 4, size=(6, 2))
+        pts = pts[np.abs(HULL.signed_distance(pts)) > 0.3]
+        if len(pts) < 2:
+            continue
+        for limit in (None, 0.3):
+            law = PaperLaw(speed_limit_mps=limit)
+            u, _ = law_velocity(law, pts[0], pts[1:], HULL, FIELD)
+            batch = law.velocities(pts, np.zeros(len(pts), bool), HULL, FIELD)[0]
+            np.testing.assert_allclose(u, batch, rtol=1e-9, atol=1e-12)
+
+
+@settings(derandomize=True, max_examples=40, deadline=None)
+@given(st.floats(-math.pi, math.pi), st.floats(-20, 20), st.floats(-20, 20))
+def test_field_velocity_rotates_with_the_barge(yaw: float, bx: float, by: float) -> None:
+    # The same scene expressed with the barge anywhere, turned anyhow: the world velocity turns with it.
+    r_own, r_nb = np.array([0.3, 2.2]), np.array([[1.1, 2.0]])
+    ref, _, _ = field_velocity(r_own, r_nb, _barge(), HULL, FIELD, LAW, PARAMS)
+    R, b = _rot(yaw), np.array([bx, by])
+    moved, _, r_i = field_velocity(R @ r_own + b, (R @ r_nb.T).T + b, _barge(bx, by, yaw), HULL, FIELD, LAW, PARAMS)
+    np.testing.assert_allclose(r_i, r_own, atol=1e-9)
+    np.testing.assert_allclose(moved, R @ ref, atol=1e-9)
+
+
+def test_field_velocity_is_minus_k_grad_phi_rotated_back() -> None:
+    barge = _barge(1.0, -2.0, 0.7)
+    p = np.array([1.0, -2.0]) + _rot(0.7) @ np.array([0.0, 2.5])
+    v, phi, _ = field_velocity(p, np.zeros((0, 2)), barge, HULL, FIELD, LAW, ControlParams(vmax_mps=10.0))
+    phi_ref, grad = potential(np.array([0.0, 2.5]), np.zeros((0, 2)), HULL, FIELD)
+    assert phi == phi_ref
+    np.testing.assert_allclose(v, _rot(0.7) @ (-FIELD.k * grad), atol=1e-12)
+
+
+def test_speed_limit_keeps_direction() -> None:
+    p = np.array([0.0, 6.0])
+    raw, _, _ = field_velocity(p, np.zeros((0, 2)), _barge(), HULL, FIELD, LAW, ControlParams(vmax_mps=100.0))
+    lim, _, _ = field_velocity(p, np.zeros((0, 2)), _barge(), HULL, FIELD, LAW, ControlParams(vmax_mps=0.05))
+    assert np.linalg.norm(raw) > 0.05
+    assert np.linalg.norm(lim) == pytest.approx(0.05)
+    np.testing.assert_allclose(lim / np.linalg.norm(lim), raw / np.linalg.norm(raw), atol=1e-12)
+
+
+def test_barge_feedforward_adds_the_velocity_of_the_point_under_the_tug() -> None:
+    p = np.array([0.0, 3.0])
+    still, _, _ = field_velocity(p, np.zeros((0, 2)), _barge(), HULL, FIELD, LAW, ControlParams(vmax_mps=10.0))
+    moving, _, _ = field_velocity(p, np.zeros((0, 2)), _barge(v=(0.1, 0.0), r=0.02), HULL, FIELD, LAW, ControlParams(vmax_mps=10.0))
+    # v_b + r x d, d = (0, 3): (0.1 - 0.02 * 3, 0)
+    np.testing.assert_allclose(moving - still, [0.1 - 0.06, 0.0], atol=1e-12)
+    off, _, _ = field_velocity(p, np.zeros((0, 2)), _barge(v=(0.1, 0.0)), HULL, FIELD, LAW,
+                               ControlParams(vmax_mps=10.0, barge_feedforward=False))
+    np.testing.assert_allclose(off, still, atol=1e-15)
+
+
+# --- the boat mapping -----------------------------------------------------------------------------
+
+
+def test_pointing_the_right_way_goes_at_full_field_speed() -> None:
+    speed, yaw = boat_command(np.array([0.0, -0.2]), -math.pi / 2, PARAMS)
+    assert speed == pytest.approx(0.2) and yaw == pytest.approx(-math.pi / 2)
+
+
+@pytest.mark.parametrize("error_deg", [0, 30, 60, 89])
+def test_forward_speed_falls_with_cos_of_heading_error(error_deg: float) -> None:
+    speed, yaw = boat_command(np.array([0.2, 0.0]), math.radians(error_deg), PARAMS)
+    assert yaw == pytest.approx(0.0)  # steer to the direction of travel
+    assert speed == pytest.approx(0.2 * math.cos(math.radians(error_deg)), abs=1e-12)
+
+
+@pytest.mark.parametrize("error_deg", [90, 120, 180, -150])
+def test_facing_away_turns_in_place(error_deg: float) -> None:
+    speed, yaw = boat_command(np.array([0.2, 0.0]), math.radians(error_deg), PARAMS)
+    assert speed == 0.0 and yaw == pytest.approx(0.0)
+
+
+def test_below_the_threshold_the_heading_is_kept_never_north() -> None:
+    current = math.radians(-30.0)  # ENU yaw; north would be +90 deg
+    for v in (np.zeros(2), np.array([0.01, 0.0]), np.array([0.0, -0.02])):
+        _, yaw = boat_command(v, current, PARAMS)
+        assert yaw == current
+
+
+@settings(derandomize=True, max_examples=200, deadline=None)
+@given(st.floats(-1, 1), st.floats(-1, 1), st.floats(-math.pi, math.pi))
+def test_boat_never_moves_faster_than_the_field_or_backwards(vx: float, vy: float, current: float) -> None:
+    speed, yaw = boat_command(np.array([vx, vy]), current, PARAMS)
+    assert 0.0 <= speed <= math.hypot(vx, vy) + 1e-15
+    if speed > 0:  # moving: the commanded direction is never more than 90 deg off the field's
+        assert math.cos(yaw - math.atan2(vy, vx)) > -1e-12 or math.hypot(vx, vy) < PARAMS.heading_hold_speed_mps
+
+
+def test_compute_reports_clearance_and_validity() -> None:
+    out = compute(_own(0.0, 2.1, yaw=-math.pi / 2), _barge(), np.zeros((0, 2)), HULL, FIELD, LAW, PARAMS)
+    assert out.valid
+    assert out.clearance_m == pytest.approx(2.1 - 0.35 - 0.25)  # above the long side, minus the disc
+    assert out.speed_mps > 0 and out.yaw_rad == pytest.approx(-math.pi / 2, abs=1e-6)
+    np.testing.assert_allclose(out.velocity_mps, [0.0, -out.speed_mps], atol=1e-9)
+
+
+def test_compute_flags_non_finite_output() -> None:
+    bad = BargeEstimate(t=0.0, position_m=np.array([math.nan, 0.0]), yaw_rad=0.0, velocity_mps=np.zeros(2), yaw_rate_radps=0.0, cov=np.eye(3))
+    with np.errstate(invalid="ignore"):
+        try:
+            out = compute(_own(0.0, 3.0), bad, np.zeros((0, 2)), HULL, FIELD, LAW, PARAMS)
+        except ValueError:
+            return  # refusing to evaluate is as good as flagging
+    assert not out.valid
+
+
+def test_neighbour_changes_the_field_only_within_range() -> None:
+    p = np.array([0.0, 3.0])
+    alone, _, _ = field_velocity(p, np.zeros((0, 2)), _barge(), HULL, FIELD, LAW, PARAMS)
+    far, _, _ = field_velocity(p, np.array([[0.0, 3.0 + FIELD.neighbour_range + 0.01]]), _barge(), HULL, FIELD, LAW, PARAMS)
+    near, _, _ = field_velocity(p, np.array([[0.6, 3.0]]), _barge(), HULL, FIELD, LAW, PARAMS)
+    np.testing.assert_array_equal(alone, far)
+    assert not np.allclose(alone, near)
+    assert near[0] < alone[0]  # pushed away from the neighbour on its +x side
+
+
+def test_hull_type_is_the_config_hull() -> None:
+    assert isinstance(HULL, Hull)
