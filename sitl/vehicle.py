@@ -205,7 +205,7 @@ class Vehicle:
 
     def _param_value(self, index: int, reply_index: int) -> mavlink2.MAVLink_message:
         name, value, mav_type = self.ap.params.entry(index)
-        return self.mav.param_value_encode(name.encode(), value, mav_type, len(self.ap.params), reply_index)
+        return self.mav.param_value_encode(name.encode(), value, mav_type, len(self.ap.params), reply_index & 0xFFFF)
 
     def _on_param_read(self, m: mavlink2.MAVLink_message) -> None:
         table = self.ap.params
@@ -226,7 +226,7 @@ class Vehicle:
         if name.startswith("SR0_"):
             self.streams.reset_group(name)
         self.send_now("PARAM_VALUE", self.mav.param_value_encode(name.encode(), result.value, result.mav_type,
-                                                                 len(self.ap.params), -1))
+                                                                 len(self.ap.params), 0xFFFF))  # uint16 -1
 
     def _on_mission_request_list(self, m: mavlink2.MAVLink_message) -> None:
         mission_type = getattr(m, "mission_type", 0)
