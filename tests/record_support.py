@@ -40,3 +40,103 @@ def daemon_frames(n: int, sysid: int = 7) -> list[bytes]:
         out.append(bytes(msg.pack(mav)))
         mav.seq = (mav.seq + 1) % 256
     return out
+
+
+# --------------------------------------------------------------------------------------------
+# A closed-loop mission in memory: the SITL (sitl.sim.Sim) and real tug cores through loop.pump,
+# each core recorded by a MissionRecorder into a run directory. This is a test/bench harness, not
+# the product's lock-step fleet (tugswarm/fleet/lockstep.py): barge poses are the world's truth
+# (no barge bridge EKF) and zenoh is an in-memory broadcast with no latency or loss.
+# --------------------------------------------------------------------------------------------
+
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+EPOCH_S = 1_700_000_000.0
+"""UNIX time of sim time 0 in these missions (fixed, so the logs are reproducible byte for byte)."""
+
+
+def sitl_mission(run_dir: Path, config: Any, seconds: float, *, tug_ids: list[str] | None = None,
+                 start_at_s: float = 2.0, events: Any = None) -> dict[str, Any]:
+    """Run ``seconds`` of sim time; record every core in ``tug_ids`` (default: all) under ``run_dir``.
+
+    ``events(t, k, inject)`` may inject extra inbound records: ``inject(tug_id, record)``.
+    Returns ``{tug_id: core}`` after the run.
+    """
+    from sitl.sim import Sim
+
+    from tugswarm import __version__
+    from tugswarm.codec import payloads
+    from tugswarm.config import config_to_table
+    from tugswarm.core.messages import BargePose, FleetCommand, FleetCommandKind
+    from tugswarm.loop import build, pump
+    from tugswarm.record import LogHeader, MavlinkIn, MavlinkOut, MissionRecorder, TickIn, ZenohIn, ZenohOut
+
+    sim = Sim.from_config(config)
+    all_ids = [t.id for t in config.tugs]
+    ids = all_ids if tug_ids is None else tug_ids
+    fleet = config.fleet.name
+    table = config_to_table(config)
+    cores, recorders, inbox = {}, {}, {i: [] for i in ids}
+    for i in ids:
+        cores[i] = build(config, i)
+        header = LogHeader(tug_id=i, config=table, seed=config.fleet.seed, tugswarm_version=__version__,
+                           git_describe="test", epoch_offset_s=EPOCH_S, extra={"harness": "sitl_mission"})
+        recorders[i] = MissionRecorder.in_run_dir(run_dir, header)
+    dt = sim.world.dt
+    tick_every = max(1, round(1.0 / (config.rates.control_hz * dt)))
+    start_k = round(start_at_s / dt)
+    barge_seq = 0
+    try:
+        for k in range(round(seconds / dt)):
+            sim.step()
+            t = round(sim.t, 9)
+            for n, i in enumerate(all_ids):
+                for _client, data in sim.poll(n):
+                    if i in inbox:
+                        inbox[i].append(MavlinkIn(t, data))
+            if k == 0:
+                for i in ids:
+                    inbox[i] += [ZenohIn(t, payloads.alive_key(fleet, "tug", j), b"") for j in all_ids if j != i]
+            if k % tick_every == 0:
+                b = sim.world.barge_state()
+                barge_seq += 1
+                pose = BargePose(seq=barge_seq, t=t, x_m=float(b.position_m[0]), y_m=float(b.position_m[1]),
+                                 yaw_rad=float(b.yaw_rad), vx_mps=float(b.velocity_world_mps[0]),
+                                 vy_mps=float(b.velocity_world_mps[1]), yaw_rate_radps=0.0, cov_xx_m2=1e-4,
+                                 cov_xy_m2=0.0, cov_yy_m2=1e-4, var_yaw_rad2=1e-4)
+                for i in ids:
+                    inbox[i].append(ZenohIn(t, payloads.barge_pose_key(fleet), payloads.encode(pose)))
+            if k == start_k:
+                cmd = FleetCommand(kind=FleetCommandKind.START, seq=1, t=t, issuer="launcher", target="")
+                for i in ids:
+                    inbox[i].append(ZenohIn(t, payloads.cmd_key(fleet), payloads.encode(cmd)))
+            if events is not None:
+                events(t, k, lambda i, rec: inbox[i].append(rec))
+            if k % tick_every == 0:
+                for i in ids:
+                    inbox[i].append(TickIn(t))
+            for n, i in enumerate(all_ids):
+                if i not in inbox:
+                    continue
+                records, inbox[i] = inbox[i], []
+                core, codecs = cores[i]
+                for step in pump(core, codecs, records, sink=recorders[i]):
+                    for out in step.to_send:
+                        if isinstance(out, MavlinkOut):
+                            sim.receive(n, out.data, "daemon")
+                        elif isinstance(out, ZenohOut):
+                            for j in ids:
+                                if j != i:
+                                    inbox[j].append(ZenohIn(t, out.key, out.data))
+    finally:
+        for rec in recorders.values():
+            rec.close()
+    return {i: cores[i][0] for i in ids}
+
+
+def demo_config() -> Any:
+    """The shipped default demo (three tugs around the Fig. 1 barge)."""
+    from tugswarm.config import load_config
+
+    return load_config(Path(__file__).resolve().parents[1] / "configs" / "demo.toml")

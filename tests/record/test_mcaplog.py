@@ -51,6 +51,7 @@ def _records(n_steps: int) -> list:
         out.append(MavlinkOut(t + 0.02, tx[i]))
         out.append(ZenohOut(t + 0.02, "tugswarm/f/tug/tug01/state", b"\x01" * (i % 7)))
         if i % 10 == 0:
+            out.append(ZenohIn(t + 0.02, "tugswarm/f/alive/tug/tug03", b"", "delete"))
             out.append(LogOut(t + 0.02, "warning", f"step {i}: ünïcode"))
     out.append(CoreError(20.0, "ZeroDivisionError: float division by zero"))
     return out
@@ -208,6 +209,7 @@ def test_a_writer_that_never_closes_leaves_its_flushed_prefix(tmp_path: Path) ->
     w = MissionLogWriter(path, HEADER, chunk_size=1 << 20, flush_interval_s=0.5)
     for r in records:
         w.write(r)
+        w.mark(r.t)
     # no close(): what reached the file is what the flushes (every 0.5 s of core time) wrote
     got: list = []
     with pytest.raises(CorruptLogError, match="without the MCAP footer") as err:
@@ -226,6 +228,7 @@ w = MissionLogWriter(sys.argv[1], LogHeader(tug_id="k", config={}), flush_interv
 i = 0
 while True:
     w.write(TickIn(i * 0.01))
+    w.mark(i * 0.01)
     i += 1
     if i == 200:
         print("ready", flush=True)

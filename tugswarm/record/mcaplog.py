@@ -12,9 +12,10 @@ per daemon run (layout and channels: ``docs/logs.md``; schemas: `tugswarm.record
   Foxglove plots against); the exact float ``t`` is in the JSON. ``sequence`` counts every message of
   the file from 0, so a lost chunk cannot go unnoticed.
 
-Crash safety (`MissionLogWriter`): small chunks (``chunk_size``, default 32 KiB) and a flush of the
-open chunk to the operating system every ``flush_interval_s`` of core time, so a daemon killed
-mid-run leaves a file whose prefix up to the last flush reads back. Chunks carry a CRC of their
+Crash safety (`MissionLogWriter`): small chunks (``chunk_size``, default 32 KiB) and, at the end of
+a pump step (`MissionLogWriter.mark`), a flush of the open chunk to the operating system every
+``flush_interval_s`` of core time, so a daemon killed mid-run leaves a file whose prefix up to the
+last flush reads back. Chunks carry a CRC of their
 content, the data section a CRC of itself (``enable_data_crcs``), the summary a CRC in the footer.
 
 Reading (`MissionLogReader`) does not trust the summary: it walks the records from the start, checks
@@ -152,8 +153,10 @@ def _encode(record: LogRecord, tug_id: str) -> bytes:
     t = float(record.t)
     if isinstance(record, MavlinkIn | MavlinkOut):
         body: dict[str, Any] = {"t": t, "data": _b64(record.data)}
-    elif isinstance(record, ZenohIn | ZenohOut):
-        body = {"t": t, "key": record.key, "data": _b64(record.data)}
+    elif isinstance(record, ZenohIn):
+        body = {"t": t, "key": record.key, "data": _b64(record.data), "kind": record.kind}
+    elif isinstance(record, ZenohOut):
+        body = {"t": t, "key": record.key, "data": _b64(record.data), "kind": "put"}
     elif isinstance(record, TickIn):
         body = {"t": t}
     elif isinstance(record, CoreOut):
@@ -188,7 +191,7 @@ def _decode(topic: str, data: bytes) -> LogRecord:
     if topic == "mavlink/tx":
         return MavlinkOut(t, base64.b64decode(body["data"], validate=True))
     if topic == "zenoh/rx":
-        return ZenohIn(t, body["key"], base64.b64decode(body["data"], validate=True))
+        return ZenohIn(t, body["key"], base64.b64decode(body["data"], validate=True), body["kind"])
     if topic == "zenoh/tx":
         return ZenohOut(t, body["key"], base64.b64decode(body["data"], validate=True))
     if topic == "tick":
@@ -209,7 +212,8 @@ class MissionLogWriter:
         path: the ``.mcap`` file to create (truncated if it exists).
         header: what goes into the ``tugswarm`` metadata record.
         chunk_size: a chunk is closed once it holds this many bytes.
-        flush_interval_s: close the open chunk and flush the file after this much core time [s].
+        flush_interval_s: at a `mark`, close the open chunk and flush the file if this much core
+            time [s] has passed since the last flush.
 
     Raises:
         ValueError: a record with a negative time (MCAP times are unsigned).
@@ -244,11 +248,17 @@ class MissionLogWriter:
         self._writer.add_message(self._channels[record.channel], ns, _encode(record, self.header.tug_id), ns,
                                  self.records_written % 2**32)
         self.records_written += 1
+
+    def mark(self, t: float) -> None:
+        """A consistent point (the end of a pump step) at core time ``t``: flush if one is due.
+
+        Flushing only here means a killed daemon's log usually ends between steps, not inside one.
+        """
         if self._last_flush_t is None:
-            self._last_flush_t = record.t
-        elif record.t - self._last_flush_t >= self.flush_interval_s:
+            self._last_flush_t = t
+        elif t - self._last_flush_t >= self.flush_interval_s:
             self.flush()
-            self._last_flush_t = record.t
+            self._last_flush_t = t
 
     def flush(self) -> None:
         """Close the open chunk and hand the file's bytes to the operating system (no fsync)."""

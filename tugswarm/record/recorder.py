@@ -68,6 +68,7 @@ class MissionRecorder:
             self.log.write(out)
             if self.tlog is not None and isinstance(out, MavlinkOut):
                 self.tlog.write_tx(out.t, out.data)
+        self.log.mark(step.input.t)
 
     def error(self, record: Inbound, exc: BaseException) -> None:
         """Record that the core raised on ``record`` (the shell then stops, house rule 8)."""

@@ -59,8 +59,14 @@ class ZenohIn:
     """The sample's key expression (``tugswarm/<fleet>/tug/<id>/state``, ...)."""
     data: bytes
     """The raw payload bytes."""
+    kind: str = "put"
+    """zenoh's sample kind: ``put``, or ``delete`` (a liveliness token that vanished)."""
 
     channel = "zenoh/rx"
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("put", "delete"):
+            raise ValueError(f"kind: must be 'put' or 'delete', got {self.kind!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -152,6 +158,8 @@ def describe(record: LogRecord) -> str:
     """A one-line human description of a record (for divergence reports)."""
     if isinstance(record, MavlinkIn | MavlinkOut):
         return f"{record.channel} t={record.t!r} {_bytes_summary(record.data)}"
+    if isinstance(record, ZenohIn) and record.kind != "put":
+        return f"{record.channel} t={record.t!r} {record.kind} key={record.key}"
     if isinstance(record, ZenohIn | ZenohOut):
         return f"{record.channel} t={record.t!r} key={record.key} {_bytes_summary(record.data)}"
     if isinstance(record, TickIn):

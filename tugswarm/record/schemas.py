@@ -41,8 +41,9 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     ),
     "tugswarm.ZenohSample": _obj(
         "tugswarm.ZenohSample",
-        "A zenoh sample: key expression and raw payload (tugswarm.codec.payloads)",
-        {"t": _T, "key": {"type": "string"}, "data": {**_B64, "description": "raw payload bytes"}},
+        "A zenoh sample: key expression, raw payload (tugswarm.codec.payloads) and sample kind",
+        {"t": _T, "key": {"type": "string"}, "data": {**_B64, "description": "raw payload bytes"},
+         "kind": {"type": "string", "enum": ["put", "delete"], "description": "delete: a liveliness token vanished"}},
     ),
     "tugswarm.Tick": _obj("tugswarm.Tick", "A clock tick of the tug core", {"t": _T}),
     "tugswarm.CoreOutput": _obj(
