@@ -70,6 +70,7 @@ class ScriptedVehicle:
     vx: float = 0.0
     vy: float = 0.0
     received: list[Any] = field(default_factory=list)
+    """Every vehicle command that reached the vehicle (none while the link is down)."""
 
     def heartbeat(self, t: float) -> vh.VehicleHeartbeat:
         base = 1 | (128 if self.armed else 0) | (8 if self.mode == vh.RoverMode.GUIDED else 0)
@@ -113,7 +114,7 @@ class ScriptedVehicle:
 
     def command(self, t: float, cmd: Any) -> list[Any]:
         """Apply one core command; returns the autopilot's answer (a COMMAND_ACK or nothing)."""
-        if not self.link_up:
+        if not self.link_up or not isinstance(cmd, (vh.SetMode, vh.Arm, vh.VelocitySetpoint)):
             return []
         self.received.append(cmd)
         if isinstance(cmd, vh.SetMode):

@@ -134,15 +134,24 @@ def test_predicting_does_not_mutate_the_track() -> None:
 # --- gating ---------------------------------------------------------------------------------------
 
 
-def test_a_50_m_gps_jump_is_gated_and_a_persistent_one_resets_the_track() -> None:
+def test_a_50_m_gps_jump_is_gated_until_the_prediction_can_explain_it() -> None:
     own = _own_at(0.0, 0.0, 0.0, 0.0, 0.0)
     for k in range(1, 11):
         assert own.update_fix(0.1 * k, np.array([0.0, 0.0]), np.zeros(2)) is Verdict.ACCEPTED
-    verdicts = [own.update_fix(1.0 + 0.1 * k, np.array([50.0, 0.0]), np.zeros(2)) for k in range(1, 11)]
-    assert verdicts[:-1] == [Verdict.GATED] * (P.reinit_after_rejects - 1)
-    assert verdicts[-1] is Verdict.RESET
-    e = own.estimate(2.0)
-    assert e is not None and e.position_m[0] == pytest.approx(50.0)
+    verdicts = [own.update_fix(1.0 + 0.1 * k, np.array([50.0, 0.0]), np.zeros(2)) for k in range(1, 601)]
+    first = verdicts.index(Verdict.ACCEPTED)
+    assert Verdict.RESET not in verdicts  # the own track never restarts on a jumped fix
+    assert first > 100  # held off for more than 10 s ...
+    assert all(v is Verdict.ACCEPTED for v in verdicts[first:])  # ... until the covariance explains it
+    e = own.estimate(61.0)
+    assert e is not None and e.position_m[0] == pytest.approx(50.0, abs=0.5)
+
+
+def test_a_persistent_neighbour_jump_restarts_its_track() -> None:
+    track = NeighbourTrack(P, 0.0, np.zeros(2), np.zeros(2), np.eye(2) * 1e-4)
+    verdicts = [track.update(0.1 * k, np.array([50.0, 0.0]), np.zeros(2), np.eye(2) * 1e-4) for k in range(1, 11)]
+    assert verdicts == [Verdict.GATED] * 9 + [Verdict.RESET]
+    assert track.estimate(1.0).position_m[0] == pytest.approx(50.0)
 
 
 def test_a_single_jump_does_not_move_the_estimate() -> None:

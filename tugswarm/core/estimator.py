@@ -117,7 +117,11 @@ class OwnEstimator:
     def update_fix(
         self, t: float, position_m: np.ndarray, velocity_mps: np.ndarray | None, pos_std_m: float | None = None
     ) -> Verdict:
-        """Fuse a position (and ground velocity, when known) measured at ``t``."""
+        """Fuse a position (and ground velocity, when known) measured at ``t``.
+
+        Never `Verdict.RESET`: a refused jump is accepted only once the prediction is uncertain
+        enough to explain it (see the comment below).
+        """
         p = self.params
         sp = max(pos_std_m if pos_std_m is not None else p.gps_pos_std_m, p.min_pos_std_m)
         pos = np.asarray(position_m, dtype=float)
@@ -146,10 +150,11 @@ class OwnEstimator:
             R = np.diag([sp**2, sp**2, p.gps_vel_std_mps**2, p.gps_vel_std_mps**2])
         else:
             z, H, R = pos, _H_POS, np.eye(2) * sp**2
-        verdict = self.track.update(tm, z, H, R, reinit=init)
-        if verdict is Verdict.RESET:
-            self.heading_known = self._pending_heading is not None
-        return verdict
+        # No reinit for the own tug: a position that jumps away is held off until the prediction's
+        # covariance has grown enough to explain it (tens of seconds for 50 m), while the node
+        # holds the tug. Restarting on the jumped fix after a few samples would steer the boat
+        # by a possibly wrong GPS.
+        return self.track.update(tm, z, H, R, source="fix")
 
     def update_heading(self, t: float, yaw_rad: float, yaw_rate_radps: float | None) -> Verdict:
         """Fuse a heading (ENU yaw) and optionally a yaw rate, measured at ``t``."""
@@ -165,7 +170,7 @@ class OwnEstimator:
             R = np.diag([p.heading_std_rad**2, p.yaw_rate_std_radps**2])
         else:
             z, H, R = np.array([yaw_rad]), _H_YAW, np.eye(1) * p.heading_std_rad**2
-        verdict = self.track.update(tm, z, H, R, angles=(0,))
+        verdict = self.track.update(tm, z, H, R, angles=(0,), source="heading")
         if verdict.used:
             self.heading_known = True
         return verdict
@@ -248,9 +253,9 @@ class BargeEstimator:
         # estimator up to relinearisation). Keeping every innovation at <= 4 dimensions also keeps
         # scipy's inv (inside filterpy) off OpenBLAS's threaded path, which costs milliseconds per
         # call on a loaded 2-core machine for a 5x5 or larger matrix.
-        pose = self.track.update(t, z[0:3], _H_BARGE_POSE, R[0:3, 0:3], angles=(2,), reinit=init)
+        pose = self.track.update(t, z[0:3], _H_BARGE_POSE, R[0:3, 0:3], angles=(2,), reinit=init, source="pose")
         if pose is Verdict.ACCEPTED:
-            self.track.update(t, z[3:6], _barge_motion_H, R[3:6, 3:6], hx=_barge_motion_h)
+            self.track.update(t, z[3:6], _barge_motion_H, R[3:6, 3:6], hx=_barge_motion_h, source="motion")
         return pose
 
     def estimate(self, t: float) -> BargeEstimate | None:
@@ -293,11 +298,16 @@ class NeighbourTrack:
     def t(self) -> float:
         return self.track.t
 
+    @property
+    def rejecting(self) -> bool:
+        """True while the last message(s) were refused by the gate."""
+        return self.track.rejects.get("state", 0) > 0
+
     def update(self, t: float, position_m: np.ndarray, velocity_mps: np.ndarray, pos_cov_m2: np.ndarray) -> Verdict:
         """Fuse the neighbour's state as published at its time ``t``."""
         z = np.array([position_m[0], position_m[1], velocity_mps[0], velocity_mps[1]], dtype=float)
         R = self._R(pos_cov_m2)
-        return self.track.update(t, z, _H_CV, R, reinit=lambda: (z.copy(), R.copy()))
+        return self.track.update(t, z, _H_CV, R, reinit=lambda: (z.copy(), R.copy()), source="state")
 
     def estimate(self, t: float) -> TrackEstimate:
         """The track predicted to ``t`` (constant velocity)."""

@@ -87,7 +87,7 @@ def assess(core: TugCore, t: float, own: OwnEstimate | None, link_ok: bool) -> l
     elif core._ekf_ok is False:
         out.append(Condition(Health.NO_OWN_FIX, "autopilot EKF has no position"))
     elif t - core._fix_t > timeouts.own_position_s:
-        gated = core.own.track is not None and core.own.track.rejects > 0
+        gated = core.own.track is not None and core.own.track.rejects.get("fix", 0) > 0
         what = "own position rejected (jump)" if gated else "own position stale"
         out.append(Condition(Health.NO_OWN_FIX, f"{what} for {t - core._fix_t:.1f} s"))
     elif not own.heading_known:

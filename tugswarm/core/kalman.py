@@ -294,7 +294,7 @@ class Track:
         P: covariance at ``t`` (dim, dim).
         t: time of the last accepted measurement [s].
         model: the process model.
-        rejects: consecutive gate refusals.
+        rejects: consecutive gate refusals, per measurement source.
         last_d2: squared Mahalanobis distance of the last measurement offered.
     """
 
@@ -305,7 +305,7 @@ class Track:
         self.params = params
         self.ekf = ExtendedKalmanFilter(dim_x=model.dim, dim_z=model.dim)
         self.t = t
-        self.rejects = 0
+        self.rejects: dict[str, int] = {}
         self.last_d2 = 0.0
         self._set(np.asarray(x0, dtype=float).copy(), _symmetric(np.asarray(P0, dtype=float)))
 
@@ -343,6 +343,7 @@ class Track:
         hx: Callable[[np.ndarray], np.ndarray] | None = None,
         angles: tuple[int, ...] = (),
         reinit: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None,
+        source: str = "z",
     ) -> Verdict:
         """Gate and fuse measurement ``z`` taken at ``t``.
 
@@ -353,7 +354,11 @@ class Track:
             R: measurement noise covariance.
             hx: measurement function; ``None`` means ``H @ x``.
             angles: indices of ``z`` that are angles (their residuals are wrapped).
-            reinit: builds ``(x0, P0)`` from this measurement; used after too many refusals.
+            reinit: builds ``(x0, P0)`` from this measurement; used after too many refusals. Without
+                one, the gate only opens as the prediction's covariance grows (a held-off jump is
+                accepted once the track is uncertain enough to explain it).
+            source: which sensor this is; consecutive refusals are counted per source (a heading
+                accepted between two refused positions must not clear the position's count).
 
         Returns:
             The verdict; the track changes only when it is ``ACCEPTED`` or ``RESET``.
@@ -374,14 +379,15 @@ class Track:
         S = Hm @ P_pred @ Hm.T + R
         self.last_d2 = mahalanobis2(y, S)
         if not (self.last_d2 <= gate_threshold(len(z), self.params.gate_probability)):
-            self.rejects += 1
-            if reinit is not None and self.rejects >= self.params.reinit_after_rejects:
+            self.rejects[source] = self.rejects.get(source, 0) + 1
+            if reinit is not None and self.rejects[source] >= self.params.reinit_after_rejects:
                 x0, P0 = reinit()
                 self._set(x0.copy(), _symmetric(P0))
-                self.t, self.rejects = t, 0
+                self.t = t
+                self.rejects = {}
                 return Verdict.RESET
             return Verdict.GATED
-        self.rejects = 0
+        self.rejects[source] = 0
         if t > self.t:  # the prediction already made for the gate becomes the prior
             self._set(x_pred, P_pred)
             self.ekf.x_prior, self.ekf.P_prior = x_pred, P_pred
