@@ -1,0 +1,194 @@
+"""``tugswarm study CONFIG --trials N --seed S [--json] [--laws a,b]``: Monte Carlo over random starts.
+
+Every law runs on the *same* start positions (drawn once from ``numpy.random.default_rng(seed)`` in the
+config's ``[kinematic]`` start region), all trials batched into one kinematic simulation per law
+(:func:`tugswarm.core.swarm.simulate`). Per law it reports: capture rate (fraction of robots attached at
+the horizon), collisions (trials with any collision event, and the events), the minimum pair distance,
+the time-to-grasp distribution over the trials that grasped (the others counted apart), and the final
+max-transfer ``q`` as a ratio of the central optimum for the same hull, robot count and ``dmin``
+(:func:`tugswarm.core.grasp.optimal_grasp`). With a speed limit it also reports time to grasp against the
+straight-line bound ``max_i distance-to-hull_i / vmax``.
+
+This is an imperative shell: it reads the config, the clock (wall time) and prints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from tugswarm.config import ConfigError, FleetConfig, apply_overrides, load_config
+from tugswarm.core.grasp import optimal_grasp
+from tugswarm.core.laws import LAWS, make_law
+from tugswarm.core.swarm import SwarmParams, SwarmResult, random_starts, simulate
+
+__all__ = ["main", "run_study", "start_positions", "summarise", "swarm_params"]
+
+
+def swarm_params(cfg: FleetConfig, *, horizon_s: float | None = None, record_every: int | None = None,
+                 record_positions: bool = False) -> SwarmParams:
+    """The simulation settings of a config's ``[kinematic]`` and ``[controller]`` sections."""
+    kin = cfg.kinematic
+    horizon = kin.horizon_s if horizon_s is None else horizon_s
+    steps = int(math.ceil(horizon / kin.dt_s - 1e-9))
+    return SwarmParams(
+        dt_s=kin.dt_s,
+        horizon_s=horizon,
+        capture_tolerance_m=cfg.controller.capture_tolerance_m,
+        speed_limit_mps=kin.speed_limit_mps,
+        step_fraction=kin.step_fraction,
+        record_every=max(steps, 1) if record_every is None else record_every,
+        record_positions=record_positions,
+        stall_speed_mps=kin.stall_speed_mps,
+    )
+
+
+def start_positions(cfg: FleetConfig, trials: int, seed: int) -> np.ndarray:
+    """(T, N, 2) starts in the barge body frame: random in the start region, or the tugs' own starts.
+
+    Raises:
+        ConfigError: naming ``kinematic.robots`` when there are neither robots nor tugs.
+    """
+    kin = cfg.kinematic
+    if kin.robots > 0:
+        try:
+            return random_starts(np.random.default_rng(seed), trials, kin.robots, cfg.hull, cfg.field,
+                                 kin.start_centre_m, kin.start_radii_m, kin.start_spacing_m)
+        except ValueError as err:
+            raise ConfigError(cfg.source, "kinematic.start_radii_m", str(err).partition(": ")[2]) from None
+    if not cfg.tugs:
+        raise ConfigError(cfg.source, "kinematic.robots", "is 0 and the config has no [[tugs]] to start from")
+    yaw = cfg.barge.start_yaw_deg * math.pi / 180.0
+    world = np.array([t.start_xy_m for t in cfg.tugs], dtype=float) - np.array(cfg.barge.start_xy_m)
+    c, s = math.cos(yaw), math.sin(yaw)
+    body = world @ np.array([[c, -s], [s, c]])  # R(-psi) applied to row vectors
+    return np.repeat(body[None], trials, axis=0)
+
+
+def _quantiles(values: np.ndarray) -> dict[str, float | None]:
+    if values.size == 0:
+        return {"mean": None, "min": None, "q10": None, "median": None, "q90": None, "max": None}
+    q10, median, q90 = np.quantile(values, [0.1, 0.5, 0.9])
+    return {"mean": float(values.mean()), "min": float(values.min()), "q10": float(q10),
+            "median": float(median), "q90": float(q90), "max": float(values.max())}
+
+
+def summarise(law: str, result: SwarmResult, starts: np.ndarray, cfg: FleetConfig, q_opt: float,
+              sim: SwarmParams) -> dict[str, Any]:
+    """One law's study row (the ``--json`` object)."""
+    trials, robots = result.attached.shape
+    grasp = result.time_to_grasp_s
+    grasped = grasp[np.isfinite(grasp)]
+    q_final = result.q[-1]
+    final_d = result.min_pair_distance[-1]
+    row: dict[str, Any] = {
+        "law": law,
+        "trials": int(trials),
+        "robots": int(robots),
+        "capture_rate": float(result.attached.mean()),
+        "attached_per_trial": _quantiles(result.attached.sum(axis=1).astype(float)),
+        "all_attached_trials": int(np.isfinite(grasp).sum()),
+        "collisions": int((result.collisions > 0).sum()),
+        "collision_events": int(result.collisions.sum()),
+        "min_pair_distance": float(result.run_min_pair_distance.min()),
+        "min_pair_distance_per_trial": _quantiles(result.run_min_pair_distance),
+        "final_min_spacing": _quantiles(final_d),
+        "dmin": cfg.field.dmin,
+        "time_to_grasp_s": {**_quantiles(grasped), "grasped": int(grasped.size), "never": int(trials - grasped.size)},
+        "q_final": _quantiles(q_final),
+        "q_optimum": q_opt,
+        "q_ratio": _quantiles(q_final / q_opt),
+        "horizon_s": sim.horizon_s,
+        "dt_s": sim.dt_s,
+        "steps": int(result.steps),
+    }
+    if sim.speed_limit_mps is not None:
+        dist = cfg.hull.distance(starts.reshape(-1, 2)).reshape(starts.shape[:2]) - cfg.field.robot_radius
+        bound = np.maximum(dist - sim.capture_tolerance_m, 0.0).max(axis=1) / sim.speed_limit_mps
+        ok = np.isfinite(grasp)
+        row["straight_line_bound_s"] = _quantiles(bound)
+        row["time_to_grasp_over_bound"] = _quantiles(grasp[ok] / np.maximum(bound[ok], 1e-12))
+    return row
+
+
+def run_study(cfg: FleetConfig, trials: int, seed: int, laws: list[str], *,
+              horizon_s: float | None = None) -> list[dict[str, Any]]:
+    """Run every law on the same ``trials`` random starts; one summary row per law (with wall time)."""
+    starts = start_positions(cfg, trials, seed)
+    sim = swarm_params(cfg, horizon_s=horizon_s)
+    q_opt = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin).q
+    rows = []
+    for name in laws:
+        law = make_law(name)
+        began, cpu = time.perf_counter(), time.process_time()
+        result = simulate(starts, cfg.hull, cfg.field, law, sim)
+        wall = time.perf_counter() - began
+        row = summarise(name, result, starts, cfg, q_opt, sim)
+        row["seed"] = seed
+        row["wall_time_s"] = wall
+        row["cpu_time_s"] = time.process_time() - cpu
+        rows.append(row)
+    return rows
+
+
+def _fmt(x: float | None, spec: str = ".3f") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def _table(rows: list[dict[str, Any]]) -> str:
+    head = (f"{'law':<10} {'trials':>6} {'capture':>8} {'grasped':>8} {'collis.':>7} {'min d':>7} "
+            f"{'t_grasp med [q10,q90] s':>26} {'q/q* mean':>9} {'min':>6} {'q10':>6} {'wall s':>7}")
+    lines = [head]
+    for r in rows:
+        t = r["time_to_grasp_s"]
+        q = r["q_ratio"]
+        lines.append(
+            f"{r['law']:<10} {r['trials']:>6} {r['capture_rate']:>8.3f} {r['all_attached_trials']:>8} "
+            f"{r['collisions']:>7} {r['min_pair_distance']:>7.3f} "
+            f"{_fmt(t['median'], '.1f'):>10} [{_fmt(t['q10'], '.1f')}, {_fmt(t['q90'], '.1f')}]".ljust(86)
+            + f" {q['mean']:>9.3f} {q['min']:>6.3f} {q['q10']:>6.3f} {r['wall_time_s']:>7.1f}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="tugswarm study", description=__doc__.splitlines()[0])
+    parser.add_argument("config", help="fleet configuration (TOML) with a [kinematic] section")
+    parser.add_argument("--trials", type=int, default=100, help="random starts (default 100)")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the starts (default: fleet.seed)")
+    parser.add_argument("--laws", default=None, help="comma-separated laws (default: controller.law); known: "
+                        + ", ".join(sorted(LAWS)))
+    parser.add_argument("--horizon", type=float, default=None, help="override kinematic.horizon_s [s]")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config key, e.g. kinematic.robots=10 (repeatable)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object per law")
+    args = parser.parse_args(argv)
+    try:
+        cfg = apply_overrides(load_config(args.config), args.set) if args.set else load_config(args.config)
+        laws = [s.strip() for s in (args.laws or cfg.controller.law).split(",") if s.strip()]
+        unknown = [name for name in laws if name not in LAWS]
+        if unknown:
+            raise ConfigError(args.config, "--laws", f"unknown law {unknown[0]!r} (known: {', '.join(sorted(LAWS))})")
+        if args.trials < 1:
+            raise ConfigError(args.config, "--trials", f"must be >= 1, got {args.trials}")
+        rows = run_study(cfg, args.trials, cfg.fleet.seed if args.seed is None else args.seed, laws,
+                         horizon_s=args.horizon)
+    except ConfigError as err:
+        print(f"tugswarm study: {err}", file=sys.stderr)
+        return 2
+    if args.json:
+        for row in rows:
+            print(json.dumps(row))
+    else:
+        print(_table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
