@@ -1,0 +1,208 @@
+"""GPS and compass models: white noise, a GPS bias random walk, sample rates and latency. Vectorised.
+
+PURE: every random draw comes from the ``numpy.random.Generator`` passed in (one per sensor bank), so a
+seed reproduces every measurement bit for bit; time is the caller's simulated time.
+
+Outputs are in the world ENU frame: GPS position of the body origin ``(x, y)`` [m] and its world
+velocity ``(vx, vy)`` [m/s]; compass yaw CCW from east in (-pi, pi] [rad] and the gyro yaw rate
+[rad/s]. Converting to latitude/longitude, NED or a compass heading is the autopilot emulation's job
+(``tugswarm.core.frames``).
+
+Timing: each body's sensor samples on its own grid ``t0_i + k / rate_hz`` (phases ``t0_i`` drawn once,
+uniform over one period, so a fleet's fixes do not all land in the same physics step); samples are taken
+at the first physics step at or after the grid time. A sample measured at ``t_s`` becomes available at
+``t_s + latency_s`` (a FIFO queue; the latency is constant, so order is preserved), and
+:meth:`GpsBank.pop_available` hands out everything whose ``available_t_s`` has passed.
+
+GPS noise: ``z = p + b + n``, ``n ~ N(0, noise_sigma_m^2 I)`` white per fix, ``b`` a random walk
+``b <- b + bias_walk_mps * sqrt(1/rate_hz) * N(0, I)`` (units m/sqrt(s)) starting at 0; the
+velocity gets its own white noise. Defaults are RTK-like (2 cm), because the Fig. 1 rig works at
+centimetre scale; a plain u-blox fix (1-2 m) would make capture on a 2 m barge impossible.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+__all__ = ["GpsParams", "CompassParams", "GpsReading", "CompassReading", "GpsBank", "CompassBank", "BARGE"]
+
+BARGE = -1
+"""``source`` of readings from the barge's own pose tracker."""
+
+_EPS_T = 1e-9  # time comparisons on the physics grid
+
+
+@dataclass(frozen=True, slots=True)
+class GpsParams:
+    """GPS receiver model. Raises ValueError naming the field when out of range."""
+
+    rate_hz: float = 5.0
+    noise_sigma_m: float = 0.02
+    bias_walk_m_per_sqrt_s: float = 0.002
+    velocity_sigma_mps: float = 0.02
+    latency_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{f.name}: must be finite and >= 0, got {value}")
+        if not 0.5 <= self.rate_hz <= 50.0:
+            raise ValueError(f"rate_hz: must be in 0.5..50 Hz, got {self.rate_hz}")
+        if self.latency_s > 2.0:
+            raise ValueError(f"latency_s: must be <= 2 s, got {self.latency_s}")
+
+
+@dataclass(frozen=True, slots=True)
+class CompassParams:
+    """Compass (heading) and yaw-rate gyro model. Raises ValueError naming the field when out of range."""
+
+    rate_hz: float = 10.0
+    noise_sigma_rad: float = 0.01
+    gyro_sigma_rps: float = 0.005
+    latency_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{f.name}: must be finite and >= 0, got {value}")
+        if not 0.5 <= self.rate_hz <= 200.0:
+            raise ValueError(f"rate_hz: must be in 0.5..200 Hz, got {self.rate_hz}")
+        if self.latency_s > 2.0:
+            raise ValueError(f"latency_s: must be <= 2 s, got {self.latency_s}")
+
+
+@dataclass(frozen=True, slots=True)
+class GpsReading:
+    """One GPS fix of one body (world ENU)."""
+
+    t_s: float
+    """Measurement (validity) time [s of sim time]."""
+    available_t_s: float
+    """When the fix left the receiver: ``t_s + latency_s``."""
+    source: int
+    """Tug index, or :data:`BARGE`."""
+    x_m: float
+    y_m: float
+    vx_mps: float
+    vy_mps: float
+    h_acc_m: float
+    """The receiver's stated 1-sigma horizontal accuracy (the model's noise sigma)."""
+
+
+@dataclass(frozen=True, slots=True)
+class CompassReading:
+    """One heading measurement of one body: yaw CCW from east (-pi, pi] and gyro yaw rate."""
+
+    t_s: float
+    available_t_s: float
+    source: int
+    yaw_rad: float
+    yaw_rate_rps: float
+
+
+class _Bank:
+    __slots__ = ("n", "period", "latency", "rng", "next_t", "queue", "sources", "_next_min")
+
+    def __init__(self, rate_hz: float, latency_s: float, n: int, rng: np.random.Generator,
+                 sources: np.ndarray | None) -> None:
+        self.n = n
+        self.period = 1.0 / rate_hz
+        self.latency = latency_s
+        self.rng = rng
+        self.next_t = rng.uniform(0.0, self.period, n)
+        self._next_min = float(self.next_t.min()) if n else math.inf
+        self.queue: deque[GpsReading | CompassReading] = deque()
+        self.sources = np.arange(n) if sources is None else np.asarray(sources)
+
+    def due(self, t: float) -> bool:
+        """True when at least one body's sample is due at ``t`` (cheap: one float compare)."""
+        return t + _EPS_T >= self._next_min
+
+    def _due(self, t: float) -> np.ndarray | None:
+        if t + _EPS_T < self._next_min:  # the common case: nobody due this physics step
+            return None
+        due = np.flatnonzero(self.next_t <= t + _EPS_T)
+        # stay on the grid; if the caller skipped time, jump ahead instead of bursting
+        nt = self.next_t[due] + self.period
+        self.next_t[due] = np.where(nt <= t, t + self.period, nt)
+        self._next_min = float(self.next_t.min())
+        return due
+
+    def pop_available(self, t: float) -> list[GpsReading | CompassReading]:
+        """Remove and return every queued reading with ``available_t_s <= t``, oldest first."""
+        out = []
+        q = self.queue
+        while q and q[0].available_t_s <= t + _EPS_T:
+            out.append(q.popleft())
+        return out
+
+
+class GpsBank(_Bank):
+    """GPS receivers of ``n`` bodies (one generator for the bank).
+
+    Args:
+        params: receiver model.
+        n: number of bodies.
+        rng: generator for phases, noise and bias walk.
+        sources: ``source`` ids to stamp on readings (default ``0..n-1``).
+    """
+
+    __slots__ = ("params", "bias")
+
+    def __init__(self, params: GpsParams, n: int, rng: np.random.Generator,
+                 sources: np.ndarray | None = None) -> None:
+        super().__init__(params.rate_hz, params.latency_s, n, rng, sources)
+        self.params = params
+        self.bias = np.zeros((n, 2))
+        """(n, 2) current bias of each receiver [m] (ground truth for evaluation)."""
+
+    def sample(self, t: float, pos: np.ndarray, vel: np.ndarray) -> None:
+        """Take the fixes due at time ``t`` from true positions/velocities (n, 2) and queue them."""
+        due = self._due(t)
+        if due is None:
+            return
+        p, k = self.params, due.size
+        w = self.rng.standard_normal((3, k, 2))  # one draw: bias step, position noise, velocity noise
+        self.bias[due] += p.bias_walk_m_per_sqrt_s * math.sqrt(self.period) * w[0]
+        z = pos[due] + self.bias[due] + p.noise_sigma_m * w[1]
+        zv = vel[due] + p.velocity_sigma_mps * w[2]
+        avail = t + self.latency
+        src = self.sources[due]
+        self.queue.extend(
+            GpsReading(t, avail, int(src[j]), float(z[j, 0]), float(z[j, 1]), float(zv[j, 0]), float(zv[j, 1]),
+                       p.noise_sigma_m)
+            for j in range(k)
+        )
+
+
+class CompassBank(_Bank):
+    """Compasses (plus yaw-rate gyros) of ``n`` bodies; arguments as for :class:`GpsBank`."""
+
+    __slots__ = ("params",)
+
+    def __init__(self, params: CompassParams, n: int, rng: np.random.Generator,
+                 sources: np.ndarray | None = None) -> None:
+        super().__init__(params.rate_hz, params.latency_s, n, rng, sources)
+        self.params = params
+
+    def sample(self, t: float, yaw: np.ndarray, yaw_rate: np.ndarray) -> None:
+        """Take the headings due at ``t`` from true yaw and yaw rate (n,) and queue them."""
+        due = self._due(t)
+        if due is None:
+            return
+        p, k = self.params, due.size
+        w = self.rng.standard_normal((2, k))
+        z = yaw[due] + p.noise_sigma_rad * w[0]
+        z = np.pi - np.mod(np.pi - z, 2.0 * np.pi)  # wrap to (-pi, pi]
+        zr = yaw_rate[due] + p.gyro_sigma_rps * w[1]
+        avail = t + self.latency
+        src = self.sources[due]
+        self.queue.extend(
+            CompassReading(t, avail, int(src[j]), float(z[j]), float(zr[j])) for j in range(k)
+        )
