@@ -4,7 +4,9 @@ The reference measured that a 50-tug all-to-all peer mesh saturates a 2-core mac
 through one router-mode session does not; a Python router session is a working router (no zenohd
 on PyPI). It runs until SIGINT or SIGTERM and closes its session on the way out.
 
-``python -m tugswarm.router --listen tcp/127.0.0.1:17447 [--connect tcp/other:17447] [--lease-ms 1000]``
+``tugswarm router CONFIG`` listens on ``tcp/<zenoh.host>:<zenoh.base_port>`` with the config's lease
+and links to the config's other ``zenoh.routers``; ``--listen``/``--connect``/``--lease-ms`` override
+(``tugswarm router --listen tcp/127.0.0.1:17447`` needs no config at all).
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ import signal
 import sys
 import threading
 from collections.abc import Sequence
+
+import zenoh
 
 from tugswarm.transport.zenoh_bus import make_zenoh_config, open_session
 
@@ -53,15 +57,26 @@ def run_router(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Command-line entry: ``--listen`` (repeatable, required), ``--connect`` (repeatable), ``--lease-ms``."""
+    """Command-line entry: ``[CONFIG] [--listen EP]... [--connect EP]... [--lease-ms MS]``."""
     parser = argparse.ArgumentParser(prog="tugswarm router", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--listen", action="append", required=True, help="endpoint, e.g. tcp/127.0.0.1:17447")
+    parser.add_argument("config", nargs="?", help="fleet config (TOML); gives the endpoint and the lease")
+    parser.add_argument("--listen", action="append", default=[], help="endpoint, e.g. tcp/127.0.0.1:17447")
     parser.add_argument("--connect", action="append", default=[], help="another router's endpoint")
-    parser.add_argument("--lease-ms", type=int, default=1000)
+    parser.add_argument("--lease-ms", type=int, default=None)
     args = parser.parse_args(argv)
+    listen, connect, lease_ms = list(args.listen), list(args.connect), args.lease_ms
     try:
-        run_router(args.listen, args.connect, args.lease_ms, ready=_Announce())
-    except ValueError as err:
+        if args.config:
+            from tugswarm.config import load_config
+
+            z = load_config(args.config).zenoh
+            listen = listen or [f"tcp/{z.host}:{z.base_port}"]
+            connect = connect or [ep for ep in z.routers if ep not in listen]
+            lease_ms = z.lease_ms if lease_ms is None else lease_ms
+        if not listen:
+            parser.error("give a CONFIG or at least one --listen endpoint")
+        run_router(listen, connect, 1000 if lease_ms is None else lease_ms, ready=_Announce())
+    except (ValueError, OSError, zenoh.ZError) as err:  # ConfigError is a ValueError: it names file and key
         print(f"tugswarm router: {err}", file=sys.stderr)
         return 2
     return 0

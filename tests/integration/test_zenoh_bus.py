@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import pytest
 import zenoh
@@ -239,8 +240,9 @@ def test_radio_loss_and_latency_on_a_real_subscription(buses, zenoh_endpoint) ->
 
 def test_router_star_with_three_clients(buses, children, zenoh_endpoint) -> None:
     ep = zenoh_endpoint()
+    demo = str(Path(__file__).resolve().parents[2] / "configs" / "demo.toml")  # lease from the config
     router = children("import sys; from tugswarm.router import main; sys.exit(main(sys.argv[1:]))",
-                      "--listen", ep)
+                      demo, "--listen", ep)
     clients = [buses("client", connect=[ep]) for _ in range(3)]
     for i, bus in enumerate(clients):
         bus.subscribe(payloads.tug_key_pattern(FLEET))
@@ -255,6 +257,20 @@ def test_router_star_with_three_clients(buses, children, zenoh_endpoint) -> None
             f"c{j}" for j in range(3) if j != i)
     router.send_signal(signal.SIGTERM)
     assert router.wait(timeout=5) == 0
+
+
+def test_router_command_line_errors_exit_2(zenoh_endpoint, tmp_path) -> None:
+    def run(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, "-m", "tugswarm.router", *args], capture_output=True, text=True,
+                              timeout=30)
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text("schema_version = 1\n[fleet]\nname = 'x/y'\n")
+    result = run(str(bad))
+    assert result.returncode == 2 and "bad.toml" in result.stderr
+    result = run("--listen", "127.0.0.1:7447")
+    assert result.returncode == 2 and "listen" in result.stderr
+    assert run().returncode == 2  # neither a config nor an endpoint
 
 
 # ------------------------------------------------------------------ sim clock over zenoh
