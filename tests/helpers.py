@@ -41,9 +41,12 @@ def make_config(**overrides: Any) -> FleetConfig:
             {"id": "tug3", "sysid": 3, "start_xy_m": [3.0, -1.5]},
         ],
     }
-    for key, value in overrides.items():
+    for key, value in overrides.items():  # "section__key" sets one key; a bare name replaces a section
         section, _, name = key.partition("__")
-        raw.setdefault(section, {})[name] = value
+        if name:
+            raw.setdefault(section, {})[name] = value
+        else:
+            raw[section] = value
     return parse_config(raw, "<test>")
 
 

@@ -314,6 +314,16 @@ class NeighbourTrack:
         x, P = self.track.predicted(t)
         return TrackEstimate(t=t, position_m=x[0:2], velocity_mps=x[2:4], position_cov_m2=P[0:2, 0:2])
 
+    def position_at(self, t: float) -> np.ndarray:
+        """The predicted position at ``t`` (constant velocity), without the covariance."""
+        x = self.track.x
+        dt = t - self.track.t
+        return x[0:2] + x[2:4] * dt if dt > 0.0 else x[0:2].copy()
+
+    def last_position(self) -> np.ndarray:
+        """Where the neighbour was at its last message (a view: do not modify)."""
+        return self.track.x[0:2]
+
     def last(self) -> TrackEstimate:
         """The track at its last message, not extrapolated (where a silent neighbour was last known)."""
         x, P = self.track.x, self.track.P

@@ -140,10 +140,15 @@ class Model:
     F: Callable[[np.ndarray, float], np.ndarray]
     Q: Callable[[np.ndarray, float, EstimatorParams], np.ndarray]
     angle_index: int | None
+    linear: bool = False
+    """``f(x) = F x`` exactly (then ``fx`` is not called)."""
+
+
+_EYE4, _EYE6 = np.eye(4), np.eye(6)
 
 
 def _own_F(x: np.ndarray, dt: float) -> np.ndarray:
-    F = np.eye(6)
+    F = _EYE6.copy()
     F[0, 2] = F[1, 3] = F[4, 5] = dt
     return F
 
@@ -167,7 +172,7 @@ def _own_Q(x: np.ndarray, dt: float, p: EstimatorParams) -> np.ndarray:
 
 
 def _cv_F(x: np.ndarray, dt: float) -> np.ndarray:
-    F = np.eye(4)
+    F = _EYE4.copy()
     F[0, 2] = F[1, 3] = dt
     return F
 
@@ -197,7 +202,7 @@ def _barge_F(x: np.ndarray, dt: float) -> np.ndarray:
     c, s = math.cos(m), math.sin(m)
     dxdm = (-s * u - c * v) * dt  # d(px')/d(m)
     dydm = (c * u - s * v) * dt
-    F = np.eye(6)
+    F = _EYE6.copy()
     F[0, 2], F[0, 3], F[0, 4], F[0, 5] = dxdm, c * dt, -s * dt, dxdm * 0.5 * dt
     F[1, 2], F[1, 3], F[1, 4], F[1, 5] = dydm, s * dt, c * dt, dydm * 0.5 * dt
     F[2, 5] = dt
@@ -220,8 +225,8 @@ def _barge_Q(x: np.ndarray, dt: float, p: EstimatorParams) -> np.ndarray:
     return Q
 
 
-OWN_MODEL = Model("own", 6, _own_fx, _own_F, _own_Q, angle_index=4)
-CV_MODEL = Model("cv", 4, _cv_fx, _cv_F, _cv_Q, angle_index=None)
+OWN_MODEL = Model("own", 6, _own_fx, _own_F, _own_Q, angle_index=4, linear=True)
+CV_MODEL = Model("cv", 4, _cv_fx, _cv_F, _cv_Q, angle_index=None, linear=True)
 BARGE_MODEL = Model("barge", 6, _barge_fx, _barge_F, _barge_Q, angle_index=2)
 
 
@@ -329,10 +334,20 @@ class Track:
         if dt <= 0.0:
             return self.x.copy(), self.P.copy()
         m = self.model
-        x, P = ekf_predict(self.x, self.P, m.fx(self.x, dt), m.F(self.x, dt), m.Q(self.x, dt, self.params))
+        F = m.F(self.x, dt)
+        fx = F @ self.x if m.linear else m.fx(self.x, dt)
+        x, P = ekf_predict(self.x, self.P, fx, F, m.Q(self.x, dt, self.params))
         if m.angle_index is not None:
             x[m.angle_index] = wrap_angle(float(x[m.angle_index]))
         return x, P
+
+    def predicted_state(self, t: float) -> np.ndarray:
+        """The state alone propagated to ``t`` (no covariance: cheaper, for positions only)."""
+        dt = t - self.t
+        if dt <= 0.0:
+            return self.x.copy()
+        m = self.model
+        return m.F(self.x, dt) @ self.x if m.linear else m.fx(self.x, dt)
 
     def update(
         self,
@@ -375,10 +390,15 @@ class Track:
                 y[i] = wrap_angle(float(y[i]))
             return y
 
-        y = residual(z, h(x_pred))
-        S = Hm @ P_pred @ Hm.T + R
-        self.last_d2 = mahalanobis2(y, S)
+        # filterpy's update computes the innovation y and S^-1 anyway: run it from the prediction,
+        # gate on its d2 = y' S^-1 y, and put the old state back if the gate refuses.
+        ekf, x_old, P_old = self.ekf, self.ekf.x, self.ekf.P
+        ekf.x, ekf.P = x_pred, P_pred
+        ekf.update(z, HJacobian=lambda _s: Hm, Hx=h, R=R, residual=residual)
+        y = ekf.y
+        self.last_d2 = float(y @ ekf.SI @ y)
         if not (self.last_d2 <= gate_threshold(len(z), self.params.gate_probability)):
+            ekf.x, ekf.P = x_old, P_old
             self.rejects[source] = self.rejects.get(source, 0) + 1
             if reinit is not None and self.rejects[source] >= self.params.reinit_after_rejects:
                 x0, P0 = reinit()
@@ -388,10 +408,7 @@ class Track:
                 return Verdict.RESET
             return Verdict.GATED
         self.rejects[source] = 0
-        if t > self.t:  # the prediction already made for the gate becomes the prior
-            self._set(x_pred, P_pred)
-            self.ekf.x_prior, self.ekf.P_prior = x_pred, P_pred
-            self.t = t
-        self.ekf.update(z, HJacobian=lambda _s: Hm, Hx=h, R=R, residual=residual)
-        self._set(np.asarray(self.ekf.x, dtype=float).reshape(-1), _symmetric(self.ekf.P))
+        ekf.x_prior, ekf.P_prior = x_pred, P_pred
+        self.t = max(self.t, t)
+        self._set(np.asarray(ekf.x, dtype=float).reshape(-1), _symmetric(ekf.P))
         return Verdict.ACCEPTED

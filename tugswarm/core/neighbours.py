@@ -163,7 +163,7 @@ class NeighbourTable:
             return Admission.TOO_OLD
         pos, vel, cov = _xy(msg)
         if p.comms_range_m is not None and own_position is not None:
-            if float(np.hypot(*(pos - own_position))) > p.comms_range_m:
+            if math.hypot(pos[0] - own_position[0], pos[1] - own_position[1]) > p.comms_range_m:
                 return Admission.OUT_OF_RANGE
         entry = self._by_id.get(msg.tug_id)
         if entry is None:
@@ -198,7 +198,8 @@ class NeighbourTable:
         for tug_id, e in sorted(self._by_id.items()):
             if e.acknowledged or not e.stale(t, self.params.timeout_s):
                 continue
-            if float(np.hypot(*(e.track.last().position_m - own_position))) <= range_m:
+            d = e.track.last_position() - own_position
+            if math.hypot(d[0], d[1]) <= range_m:
                 out.append(tug_id)
         return out
 
@@ -227,10 +228,11 @@ class NeighbourTable:
             if e.stale(t, timeout):
                 if not e.acknowledged:
                     continue
-                position = e.track.last().position_m
+                position = e.track.last_position().copy()
             else:
-                position = e.track.estimate(t).position_m
-            if float(np.hypot(*(position - own_position))) <= range_m:
+                position = e.track.position_at(t)
+            d = position - own_position
+            if math.hypot(d[0], d[1]) <= range_m:
                 ids.append(tug_id)
                 rows.append(position)
         return ids, (np.array(rows) if rows else np.zeros((0, 2)))

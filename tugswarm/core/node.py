@@ -115,6 +115,7 @@ class TugCore:
         self._next: dict[str, float | None] = {"control": None, "state": None, "status": None}
         self._seq = {"state": 0, "status": 0}
         self._t = -math.inf
+        self._logs: list[LogRecord] = []  # noted between ticks, emitted on the next one
 
     # ------------------------------------------------------------------ inbound
     def handle(self, event: Event) -> list[Command]:
@@ -136,6 +137,9 @@ class TugCore:
             self._ekf_ok = event.position_ok
         elif isinstance(event, vh.AttachmentReport):
             self._attach = event
+        elif isinstance(event, vh.StatusText):
+            if event.severity <= 4:  # EMERGENCY..WARNING, e.g. "target not received last 3secs, stopping"
+                self._logs.append(LogRecord(t=event.t, kind="autopilot", text=event.text))
         elif isinstance(event, vh.CommandAck):
             if not event.accepted and event.command in (vh.MavCmd.DO_SET_MODE, vh.MavCmd.COMPONENT_ARM_DISARM):
                 self._refusal = f"autopilot refused {vh.MavCmd(event.command).name} ({vh.MavResult(event.result).name if event.result in vh.MavResult._value2member_map_ else event.result})"
@@ -195,7 +199,7 @@ class TugCore:
             if self._absurd(msg.x_m, msg.y_m, msg.vx_mps, msg.vy_mps):
                 self.counters.add("rejected", "neighbour:absurd")
                 return
-            own = self.own.estimate(t)
+            own = self.own.estimate(t) if self.neighbours.params.comms_range_m is not None else None
             verdict = self.neighbours.receive(t, msg, None if own is None else own.position_m)
             if verdict.counter is not None:
                 self.counters.add(verdict.counter, f"neighbour:{verdict.value}")
@@ -252,7 +256,8 @@ class TugCore:
             self.counters.add("stale", "tick:backwards")
             return []
         self._t = t
-        out: list[Command] = []
+        out: list[Command] = list(self._logs)
+        self._logs.clear()
         own, barge = self.own.estimate(t), self.barge.estimate(t)
         if Trigger.RESUME_CMD in self._pending:
             for tug_id in self.neighbours.acknowledge_stale(t):
@@ -268,7 +273,8 @@ class TugCore:
         self.phase, taken = step(self.phase, triggers)
         self._pending.clear()
         for frm, trig, to in taken:
-            out.append(LogRecord(t=t, kind="transition", text=f"{frm.name} -> {to.name} ({trig.value}: {self._why(trig, conditions)})"))
+            kind = {Phase.FAULT: "fault", Phase.OVERRIDDEN: "override"}.get(to, "transition")
+            out.append(LogRecord(t=t, kind=kind, text=f"{frm.name} -> {to.name} ({trig.value}: {self._why(trig, conditions)})"))
         self._set_reason(conditions)
         out += self._vehicle(t, phase_before, own, link_ok)
         out += self._publish(t, own, bool(taken))

@@ -1,0 +1,143 @@
+"""Benchmark: the tug core's cycle (EKF predicts and updates plus the field for 8 neighbours).
+
+Two measurements, each as p50 / p99 over many cycles, plus a baseline measured in the same run so
+the numbers can be compared across machines (this one is 2 cores shared by several engineers):
+
+- ``kernel``: one control cycle's arithmetic: own EKF update (position + velocity) and heading
+  update, barge update, the predictions of own, barge and 8 neighbour tracks to "now", and the
+  field + boat mapping with all 8 neighbours within range (control.compute).
+- ``period``: one full 10 Hz control period through `TugCore.handle`, everything a daemon's core
+  does per period at the default rates: a GPS_RAW, a GLOBAL_POSITION, an ATTITUDE, a barge pose and
+  8 neighbour states (all updates, gated, counted), then the Tick (predict, staleness, state
+  machine, field with 8 neighbours, setpoint, state publication).
+- ``baseline``: a filterpy `KalmanFilter` (4 states, 2 measurements) predict + update: the
+  smallest honest "Kalman cycle" in the same library.
+
+Target (issue 4): cycle p99 <= 1 ms.
+
+Run: ``python bench/bench_core.py [--cycles N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from filterpy.kalman import KalmanFilter  # noqa: E402
+
+from tests.helpers import ScriptedVehicle, barge_pose, make_config, neighbour_state  # noqa: E402
+from tugswarm.core.control import compute  # noqa: E402
+from tugswarm.core.events import Received, Tick  # noqa: E402
+from tugswarm.core.messages import FleetCommandKind  # noqa: E402
+from tugswarm.core.modes import Phase  # noqa: E402
+from tugswarm.core.node import TugCore  # noqa: E402
+from tests.helpers import fleet_command  # noqa: E402
+
+N_NEIGHBOURS = 8
+OWN_XY = (0.0, 2.2)
+
+
+def _ring(t: float) -> list[tuple[str, float, float]]:
+    # 8 neighbours 1.2 m around the tug (within ds + 2 rho = 2 m, 0.9 m apart: no contact), turning slowly.
+    return [
+        (f"n{j}", OWN_XY[0] + 1.2 * math.cos(0.05 * t + j * math.pi / 4), OWN_XY[1] + 1.2 * math.sin(0.05 * t + j * math.pi / 4))
+        for j in range(N_NEIGHBOURS)
+    ]
+
+
+def _percentiles(ns: list[int]) -> tuple[float, float]:
+    a = np.array(ns, dtype=float) / 1e3
+    return float(np.percentile(a, 50)), float(np.percentile(a, 99))
+
+
+def bench_period(cycles: int) -> tuple[list[int], TugCore]:
+    cfg = make_config()  # neighbours need not be in the config: the core hears whoever publishes
+    core = TugCore(cfg, "tug1")
+    vehicle = ScriptedVehicle(cfg, *OWN_XY, yaw=-math.pi / 2)
+    times: list[int] = []
+    dt = 0.1
+    warmup = 50
+    for k in range(cycles + warmup):
+        t = k * dt
+        events = [vehicle.heartbeat(t)] if k % 10 == 0 else []
+        events += [vehicle.gps(t), vehicle.position(t), vehicle.attitude(t), barge_pose(t, k + 1)]
+        events += [Received(t=t, message=neighbour_state(t - 0.05, k + 1, i, x, y), key_id=i) for i, x, y in _ring(t)]
+        if k == 5:
+            events.append(fleet_command(t, 1, FleetCommandKind.START))
+        events.append(Tick(t=t))
+        start = time.perf_counter_ns()
+        for event in events:
+            out = core.handle(event)
+        elapsed = time.perf_counter_ns() - start
+        for cmd in out:
+            vehicle.command(t, cmd)
+        if k >= warmup:
+            times.append(elapsed)
+    assert core.phase is Phase.APPROACH, core.reason
+    assert core.control is not None and core.control.neighbours_used == N_NEIGHBOURS, core.control
+    return times, core
+
+
+def bench_kernel(core: TugCore, cycles: int) -> list[int]:
+    own, barge, table = core.own, core.barge, core.neighbours
+    assert own.track is not None and barge.track is not None
+    t0 = max(own.track.t, barge.track.t)
+    times: list[int] = []
+    ids = table.ids()
+    for k in range(cycles):
+        t = t0 + 0.1 * (k + 1)
+        start = time.perf_counter_ns()
+        own.update_fix(t, np.array(OWN_XY), np.zeros(2), 0.05)
+        own.update_heading(t, -math.pi / 2, 0.0)
+        barge.update_pose(t, np.zeros(2), 0.0, np.zeros(2), 0.0)
+        o, b = own.estimate(t), barge.estimate(t)
+        positions = np.array([table.get(i).track.position_at(t) for i in ids])
+        out = compute(o, b, positions, core.hull, core.field, core.law, core.control_params)
+        times.append(time.perf_counter_ns() - start)
+        assert out.valid and out.neighbours_used == N_NEIGHBOURS
+    return times
+
+
+def bench_baseline(cycles: int) -> list[int]:
+    kf = KalmanFilter(dim_x=4, dim_z=2)
+    kf.F = np.array([[1, 0, 0.1, 0], [0, 1, 0, 0.1], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
+    kf.H = np.eye(2, 4)
+    kf.R *= 0.01
+    kf.Q *= 1e-4
+    z = np.zeros(2)
+    times: list[int] = []
+    for _ in range(cycles):
+        start = time.perf_counter_ns()
+        kf.predict()
+        kf.update(z)
+        times.append(time.perf_counter_ns() - start)
+    return times
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cycles", type=int, default=2000)
+    args = parser.parse_args()
+    period, core = bench_period(args.cycles)
+    kernel = bench_kernel(core, args.cycles)
+    base = bench_baseline(args.cycles)
+    b50, b99 = _percentiles(base)
+    print(f"cycles per measurement: {args.cycles}; neighbours within range: {N_NEIGHBOURS}")
+    print(f"{'measurement':<10} {'p50 us':>9} {'p99 us':>9} {'p50/baseline':>13}")
+    for name, ns in (("baseline", base), ("kernel", kernel), ("period", period)):
+        p50, p99 = _percentiles(ns)
+        print(f"{name:<10} {p50:9.1f} {p99:9.1f} {p50 / b50:13.1f}")
+    k99 = _percentiles(kernel)[1]
+    p99 = _percentiles(period)[1]
+    print(f"target p99 <= 1000 us: kernel {'met' if k99 <= 1000 else 'MISSED'}, full period {'met' if p99 <= 1000 else 'MISSED'}")
+
+
+if __name__ == "__main__":
+    main()
