@@ -6,11 +6,9 @@ import math
 import struct
 
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from pymavlink import mavutil
 
-from tugswarm.codec.mavlink import DEFAULT_STREAMS, MASK_VELOCITY, MASK_VELOCITY_YAW, MavlinkSession
+from tugswarm.codec.mavlink import MASK_VELOCITY, MASK_VELOCITY_YAW, MavlinkSession
 from tugswarm.core import vehicle as v
 
 ml = mavutil.mavlink  # the dialect module mavutil picked: MAVLink 2 + ardupilotmega (conftest)
