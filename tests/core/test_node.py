@@ -105,10 +105,21 @@ def test_attachment_report_attaches_at_once_and_a_release_resumes() -> None:
     assert loop.core.phase is Phase.APPROACH
     loop.vehicle.attached = True
     loop.run(1.0)
-    assert loop.core.phase is Phase.ATTACHED and loop.core.reason == "attached"
+    assert loop.core.phase is Phase.ATTACHED and loop.core.reason == "attached (sensor)"
     loop.vehicle.attached = False
     loop.run(1.0)
     assert loop.core.phase is Phase.APPROACH
+
+
+def test_with_a_sensor_the_capture_tolerance_alone_does_not_attach() -> None:
+    loop = _loop(0.0, 0.85, yaw=-math.pi / 2, attached=False)  # the magnet has not caught
+    loop.start()
+    loop.run(20.0)
+    assert loop.core.control is not None and loop.core.control.clearance_m < CFG.controller.capture_tolerance_m
+    assert loop.core.phase is Phase.APPROACH  # keeps closing in until the sensor reports the capture
+    loop.vehicle.attached = True
+    loop.run(1.0)
+    assert loop.core.phase is Phase.ATTACHED
 
 
 def test_operator_hold_and_resume() -> None:

@@ -297,10 +297,14 @@ class TugCore:
             triggers.add(Trigger.READY)
         ctl = self.control
         if ctl is not None and not any(c.health & (Health.NO_OWN_FIX | Health.BARGE_STALE) for c in conditions):
-            sensor = self._attach is not None and t - self._attach.t <= self.tuning.attach_report_s
-            by_sensor = sensor and self._attach is not None and self._attach.attached
+            # With an attachment sensor reporting, it alone decides: stopping (motors off) at the
+            # capture tolerance while the magnet has not caught would leave the tug drifting, never
+            # attached. Without one, the capture tolerance decides, with a release hysteresis.
+            report = self._attach if self._attach is not None and t - self._attach.t <= self.tuning.attach_report_s else None
             tol = self.config.controller.capture_tolerance_m
-            if by_sensor or ctl.clearance_m <= tol:
+            if report is not None:
+                triggers.add(Trigger.CONTACT if report.attached else Trigger.RELEASED)
+            elif ctl.clearance_m <= tol:
                 triggers.add(Trigger.CONTACT)
             elif ctl.clearance_m > tol + self.tuning.release_margin_m:
                 triggers.add(Trigger.RELEASED)
@@ -326,7 +330,8 @@ class TugCore:
         elif p is Phase.HOLD:
             self.reason = "operator hold"
         elif p is Phase.ATTACHED:
-            self.reason = "attached"
+            sensor = self._attach is not None and self._attach.attached
+            self.reason = "attached (sensor)" if sensor else "attached (capture tolerance)"
         else:
             hb = self._hb
             guided = hb is not None and hb.mode == _M.GUIDED and hb.armed
