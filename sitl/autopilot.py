@@ -24,8 +24,8 @@ Pure: time is the ``t`` argument; nothing here reads a clock, a socket or a rand
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from enum import IntEnum
+from typing import NamedTuple
 
 from sitl.autopilot_nav import GuidedState, Loiter, WaypointNav
 from sitl.params import AutopilotParams, ParamTable
@@ -79,9 +79,12 @@ _NEEDS_POSITION = _AUTOPILOT
 _NEEDS_VELOCITY = frozenset({Mode.ACRO, Mode.STEERING})
 
 
-@dataclass(frozen=True, slots=True)
-class NavState:
-    """What the autopilot's AHRS/EKF knows (ArduPilot's view: NED, compass yaw)."""
+class NavState(NamedTuple):
+    """What the autopilot's AHRS/EKF knows (ArduPilot's view: NED, compass yaw).
+
+    An immutable NamedTuple rather than a frozen dataclass: one is built per autopilot loop (50 Hz per
+    tug) and a frozen dataclass costs several times more to construct.
+    """
 
     north_m: float
     """Position north of the fleet origin [m]."""
@@ -320,7 +323,7 @@ class Autopilot:
             if self.tracker or not self.set_mode(self.p.initial_mode):  # unusable INITIAL_MODE: HOLD
                 self.set_mode(Mode.HOLD)
         self._update_origin_and_home(t)
-        p = self.p
+        p = self.params.autopilot_params()
         nav = self.nav
         if nav is None or self.mode == Mode.INITIALISING:
             return self.motors.output(p, False, dt)

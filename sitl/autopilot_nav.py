@@ -33,6 +33,8 @@ __all__ = ["Loiter", "WaypointNav", "GuidedState", "GUIDED_TIMEOUT_S", "TIMEOUT_
 GUIDED_TIMEOUT_S = 3.0
 """Rover's hard-coded guided setpoint timeout (no GUID_TIMEOUT parameter in 4.6 / 4.7-dev)."""
 TIMEOUT_TEXT = "target not received last 3secs, stopping"
+_SEVERITY_WARNING, _SEVERITY_INFO = 4, 6  # MAV_SEVERITY (sitl.autopilot imports this module)
+_MODE_RTL = 11
 
 
 def _bearing(from_ne: tuple[float, float], to_ne: tuple[float, float]) -> float:
@@ -178,19 +180,17 @@ class GuidedState:
             ap.stop_vehicle(p, nav, t, dt)
 
     def update(self, ap: Autopilot, p: AutopilotParams, nav: NavState, t: float, dt: float) -> None:
-        from sitl.autopilot import SEVERITY_INFO, SEVERITY_WARNING, Mode
-
         if self.submode == "wp":
             if not ap.wp.reached:
                 if ap.wp.update(ap, p, nav, t, dt):
                     ap.events.append("wp_reached")
-                    if ap.mode == Mode.RTL:
-                        ap.text(SEVERITY_INFO, "Reached destination")
+                    if ap.mode == _MODE_RTL:
+                        ap.text(_SEVERITY_INFO, "Reached destination")
             else:
                 self._loiter_or_stop(ap, p, nav, t, dt)
         elif self.submode in ("heading_speed", "turn_rate_speed"):
             if self.have_attitude_target and t - self.des_att_t > GUIDED_TIMEOUT_S:
-                ap.text(SEVERITY_WARNING, TIMEOUT_TEXT)
+                ap.text(_SEVERITY_WARNING, TIMEOUT_TEXT)
                 self.have_attitude_target = False
             if not self.have_attitude_target:
                 self._loiter_or_stop(ap, p, nav, t, dt)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from sitl.params import AutopilotParams
 
@@ -90,9 +91,9 @@ class Pid:
             self.derivative = 0.0
         else:
             error_last = self.error
-            self.target += _alpha(dt, flt_t) * (target - self.target)
+            self.target = target if flt_t <= 0.0 else self.target + _alpha(dt, flt_t) * (target - self.target)
             self.error += _alpha(dt, flt_e) * ((self.target - measurement) - self.error)
-            if dt > 0.0:
+            if dt > 0.0 and kd != 0.0:  # the derivative only matters with a D gain (Rover's default is 0)
                 self.derivative += _alpha(dt, flt_d) * ((self.error - error_last) / dt - self.derivative)
         if ki != 0.0 and dt > 0.0:
             # the integrator may only shrink while the output is saturated
@@ -107,8 +108,7 @@ class Pid:
         return self.target * kff
 
 
-@dataclass(frozen=True, slots=True)
-class MotorLimits:
+class MotorLimits(NamedTuple):
     """AP_MotorsUGV ``limit`` flags of the last output (feed the controllers' anti-windup)."""
 
     steer_left: bool = False
@@ -195,13 +195,14 @@ class AttitudeControl:
     def desired_speed_accel_limited(self, p: AutopilotParams, t: float, desired_speed: float, dt: float) -> float:
         if not self.speed_control_active(t) or p.accel_max_mps2 <= 0.0:
             return desired_speed
-        dt = constrain(dt, 0.0, 1.0)
+        dt = 0.0 if dt < 0.0 else 1.0 if dt > 1.0 else dt
         prev = self.desired_speed
         if abs(desired_speed) < abs(prev) and p.decel_max_mps2 > 0.0:
             change_max = p.decel_max_mps2 * dt
         else:
             change_max = p.accel_max_mps2 * dt
-        return constrain(desired_speed, prev - change_max, prev + change_max)
+        lo, hi = prev - change_max, prev + change_max
+        return lo if desired_speed < lo else hi if desired_speed > hi else desired_speed
 
     def throttle_out_speed(self, p: AutopilotParams, t: float, dt: float, desired_speed: float, yaw: float,
                            vel_n: float, vel_e: float, limits: MotorLimits) -> float:
@@ -293,7 +294,9 @@ class Motors:
         # slew_limit_throttle: MOT_SLEWRATE is percent of full range per second on the throttle demand
         if p.slew_rate_per_s > 0.0:
             change = p.slew_rate_per_s * 100.0 * dt
-            slewed = constrain(self.throttle_pct, self._throttle_prev_pct - change, self._throttle_prev_pct + change)
+            lo, hi = self._throttle_prev_pct - change, self._throttle_prev_pct + change
+            demand = self.throttle_pct
+            slewed = lo if demand < lo else hi if demand > hi else demand
             thr_upper |= slewed < self.throttle_pct
             thr_lower |= slewed > self.throttle_pct
             self.throttle_pct = slewed
@@ -308,12 +311,12 @@ class Motors:
             self.limits = MotorLimits(steer_left, steer_right, thr_lower, thr_upper)
             self.left = self.right = 0.0
             return 0.0, 0.0
-        steer = constrain(steering, -4500.0, 4500.0) / 4500.0
+        steer = (-4500.0 if steering < -4500.0 else 4500.0 if steering > 4500.0 else steering) / 4500.0
         thr = throttle * 0.01
-        asym = max(p.thst_asym, 1.0)
+        asym = p.thst_asym if p.thst_asym > 1.0 else 1.0
         lower = -1.0 / asym
         best = (1.0 + lower) * 0.5
-        steer_range = (max(thr, 0.0) - lower) if thr < best else (1.0 - best)
+        steer_range = ((thr if thr > 0.0 else 0.0) - lower) if thr < best else (1.0 - best)
         if steer > steer_range:
             steer, steer_right = steer_range, True
         elif steer < -steer_range:
@@ -355,6 +358,8 @@ class Motors:
         """get_scaled_throttle (MOT_THR_MIN dead band, MOT_THST_EXPO curve) on a [-1, 1] output."""
         if out == 0.0:
             return 0.0
+        if p.thr_min <= 0.0 and p.thst_expo == 0.0:  # Rover's defaults: linear, no dead band
+            return -1.0 if out < -1.0 else 1.0 if out > 1.0 else out
         pct = out * 100.0
         thr_min = p.thr_min * 100.0
         if thr_min > 0.0:

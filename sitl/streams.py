@@ -13,6 +13,8 @@ Pure.
 
 from __future__ import annotations
 
+import math
+
 from sitl.params import ParamTable
 
 __all__ = ["StreamScheduler", "GROUPS", "STREAM_IDS", "FIXED_DEFAULTS_S"]
@@ -62,6 +64,8 @@ class StreamScheduler:
         self._group_of = {m: g for g, members in GROUPS.items() for m in members if m in available}
         self.intervals: dict[str, float | None] = {}
         self._next_due: dict[str, float] = {}
+        self.next_due_s = -math.inf
+        """Earliest due time of any stream (a poll before it has nothing to send)."""
         for name in sorted(available):
             self.intervals[name] = self.default_interval(name)
 
@@ -82,6 +86,7 @@ class StreamScheduler:
             interval_s = min(max(interval_s, 0.001), _MAX_INTERVAL_S)
         self.intervals[name] = interval_s
         self._next_due.pop(name, None)
+        self.next_due_s = -math.inf
 
     def reset_to_default(self, name: str) -> None:
         self.set_interval(name, self.default_interval(name))
@@ -111,6 +116,8 @@ class StreamScheduler:
 
     def due(self, t: float) -> list[str]:
         """Names of the messages due at ``t``, advancing their next due times."""
+        if t + 1e-9 < self.next_due_s:
+            return []
         out = []
         next_due = self._next_due
         for name, interval in self.intervals.items():
@@ -125,4 +132,5 @@ class StreamScheduler:
                 nxt = due_t + interval
                 next_due[name] = nxt if nxt > t else t + interval
                 out.append(name)
+        self.next_due_s = min(next_due.values(), default=math.inf)
         return out

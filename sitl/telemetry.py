@@ -17,6 +17,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+
 from sitl.ahrs import Ahrs
 from sitl.autopilot import Autopilot, Mode
 from tugswarm.core.frames import GeoOrigin, enu_to_geodetic, geodetic_to_enu
@@ -46,32 +48,77 @@ def banner_lines(sysid: int, tracker: bool) -> list[str]:
 
 
 class Geo:
-    """Fleet-plane (north, east) metres <-> WGS-84, cached for the last point asked for."""
+    """Fleet-plane (north, east) metres <-> WGS-84, as :mod:`tugswarm.core.frames` defines them, made fast.
 
-    __slots__ = ("origin", "_last", "_last_ll")
+    ``frames.enu_to_geodetic`` (pymap3d, exact) costs about 0.2 ms per call on this machine, and the
+    SITL needs one per GPS_RAW_INT, GLOBAL_POSITION_INT, HOME_POSITION... and per GLOBAL_INT
+    setpoint. So at construction both directions of the frames.py mapping are sampled on a grid over
+    +-``radius_m`` and fitted by cubic polynomials; the fit is then checked against frames.py at
+    random points and must agree to 1 mm (it does to about 0.3 mm at 2 km; a degE7 step is 11 mm).
+    Points farther out than ``radius_m`` go through frames.py itself.
 
-    def __init__(self, origin: GeoOrigin) -> None:
+    Raises:
+        ValueError: the fit does not reproduce frames.py to 1 mm (never expected; it names the error).
+    """
+
+    __slots__ = ("origin", "radius_m", "_fwd_lat", "_fwd_lon", "_inv_x", "_inv_y", "_scale_lat", "_scale_lon")
+
+    def __init__(self, origin: GeoOrigin, radius_m: float = 2000.0) -> None:
         self.origin = origin
-        self._last: tuple[float, float] | None = None
-        self._last_ll = (0.0, 0.0)
+        self.radius_m = radius_m
+        grid = np.linspace(-radius_m, radius_m, 9)
+        xs, ys = (a.ravel() for a in np.meshgrid(grid, grid))
+        ll = np.array([enu_to_geodetic(float(x), float(y), origin) for x, y in zip(xs, ys, strict=True)])
+        dlat, dlon = ll[:, 0] - origin.lat_deg, ll[:, 1] - origin.lon_deg
+        self._scale_lat, self._scale_lon = float(np.abs(dlat).max()), float(np.abs(dlon).max())
+        fwd = _cubic_basis(xs / radius_m, ys / radius_m)
+        self._fwd_lat = tuple(map(float, np.linalg.lstsq(fwd, dlat, rcond=None)[0]))
+        self._fwd_lon = tuple(map(float, np.linalg.lstsq(fwd, dlon, rcond=None)[0]))
+        inv = _cubic_basis(dlat / self._scale_lat, dlon / self._scale_lon)
+        self._inv_x = tuple(map(float, np.linalg.lstsq(inv, xs, rcond=None)[0]))
+        self._inv_y = tuple(map(float, np.linalg.lstsq(inv, ys, rcond=None)[0]))
+        for f in (0.13, 0.5, 0.77, 1.0):
+            x, y = f * radius_m, -0.61 * f * radius_m
+            lat, lon = self.latlon(y, x)
+            east, north = geodetic_to_enu(lat, lon, origin)
+            north2, east2 = self.to_ne(*enu_to_geodetic(x, y, origin))
+            error = max(math.hypot(east - x, north - y), math.hypot(east2 - x, north2 - y))
+            if error > 1e-3:
+                raise ValueError(f"radius_m: the local geodetic fit is off by {error:.4f} m at {f * radius_m:.0f} m")
 
     def latlon(self, north_m: float, east_m: float) -> tuple[float, float]:
-        key = (north_m, east_m)
-        if key != self._last:
-            self._last, self._last_ll = key, enu_to_geodetic(east_m, north_m, self.origin)
-        return self._last_ll
+        """WGS-84 latitude, longitude [deg] of a fleet-plane point."""
+        r = self.radius_m
+        if abs(north_m) > r or abs(east_m) > r:
+            return enu_to_geodetic(east_m, north_m, self.origin)
+        a, b = east_m / r, north_m / r
+        return self.origin.lat_deg + _cubic(self._fwd_lat, a, b), self.origin.lon_deg + _cubic(self._fwd_lon, a, b)
 
     def latlon_e7(self, north_m: float, east_m: float) -> tuple[int, int]:
         lat, lon = self.latlon(north_m, east_m)
         return round(lat * 1e7), round(lon * 1e7)
 
     def to_ne(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
-        east, north = geodetic_to_enu(lat_deg, lon_deg, self.origin)
-        return north, east
+        """Fleet-plane (north, east) [m] of a WGS-84 point."""
+        a = (lat_deg - self.origin.lat_deg) / self._scale_lat
+        b = (lon_deg - self.origin.lon_deg) / self._scale_lon
+        if abs(a) > 1.0 or abs(b) > 1.0:
+            east, north = geodetic_to_enu(lat_deg, lon_deg, self.origin)
+            return north, east
+        return _cubic(self._inv_y, a, b), _cubic(self._inv_x, a, b)
 
     @property
     def alt_mm(self) -> int:
         return round(self.origin.alt_m * 1000.0)
+
+
+def _cubic_basis(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.column_stack([np.ones_like(a), a, b, a * a, a * b, b * b, a ** 3, a * a * b, a * b * b, b ** 3])
+
+
+def _cubic(c: tuple[float, ...], a: float, b: float) -> float:
+    return (c[0] + a * (c[1] + a * (c[3] + a * c[6]) + b * (c[4] + a * c[7]))
+            + b * (c[2] + b * (c[5] + b * c[9] + a * c[8])))
 
 
 @dataclass(slots=True)

@@ -299,6 +299,9 @@ class Vehicle:
         """Everything due at ``t``: ``(client, datagram)`` pairs to send."""
         self._t = t
         ap = self.ap
+        if (t + 1e-9 < self.streams.next_due_s and not self._out and not self._once and not ap.statustexts
+                and not ap.events and not self._param_queue):
+            return []  # the common case at 50 Hz polling: nothing due
         for key in [k for k, c in self._clients.items() if c.valid and t - c.last_rx_t > self.client_timeout_s]:
             del self._clients[key]
             self.counters.clients_expired += 1

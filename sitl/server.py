@@ -1,0 +1,161 @@
+"""The SITL's impure shell: one UDP endpoint per vehicle on loopback, real-time pacing, clean shutdown.
+
+Every vehicle (tug i = index i in config order, the barge tracker = index N) gets a UDP socket bound to
+``sitl.host : sitl.base_port + sitl.port_stride * index``. Like mavlink-router or pymavlink's
+``udpin``, an endpoint answers every client that has sent it a valid MAVLink packet in the last
+``sitl.client_timeout_s``: a daemon (``udpout:127.0.0.1:PORT``), MAVProxy (``--master
+udpout:127.0.0.1:PORT``) and QGroundControl (a UDP link to that host and port) can share a tug.
+
+The loop: drain every socket (non-blocking), one physics step, send what the vehicles produced (after
+each autopilot loop), then wait for the wall clock. ``speed`` is sim seconds per wall second; 0 runs as
+fast as the CPU allows. Sim time never depends on the wall clock: a slow machine runs slower than
+real time (reported as ``lag`` in the status line), it does not skip physics.
+
+SIGINT and SIGTERM stop the loop; sockets are closed and per-vehicle counters printed.
+"""
+
+from __future__ import annotations
+
+import signal
+import socket
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TextIO
+
+from sitl.sim import Sim
+
+__all__ = ["Server", "Endpoint"]
+
+
+@dataclass(frozen=True, slots=True)
+class Endpoint:
+    index: int
+    name: str
+    sysid: int
+    host: str
+    port: int
+
+
+class Server:
+    """Serve a :class:`~sitl.sim.Sim` over UDP.
+
+    Args:
+        sim: the simulation (vehicle order = endpoint order).
+        endpoints: one per vehicle, same order.
+        speed: sim seconds per wall second (1 = real time, 0 = unpaced).
+        on_clock: called as ``on_clock(sim_t, speed)`` at ``clock_hz`` of sim time (a sim-clock
+            publisher can hang here).
+        out: where the banner and the status go.
+
+    Raises:
+        OSError: a port cannot be bound (the message names it).
+    """
+
+    def __init__(self, sim: Sim, endpoints: list[Endpoint], speed: float = 1.0,
+                 on_clock: Callable[[float, float], None] | None = None, clock_hz: float = 10.0,
+                 out: TextIO = sys.stdout) -> None:
+        if len(endpoints) != len(sim.vehicles):
+            raise ValueError(f"endpoints: need {len(sim.vehicles)}, got {len(endpoints)}")
+        if speed < 0:
+            raise ValueError(f"speed: must be >= 0, got {speed}")
+        self.sim = sim
+        self.endpoints = endpoints
+        self.speed = speed
+        self.on_clock = on_clock
+        self.clock_period_s = 1.0 / clock_hz
+        self.out = out
+        self.stopping = False
+        self.socks: list[socket.socket] = []
+        try:
+            for ep in endpoints:
+                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                try:
+                    sock.bind((ep.host, ep.port))
+                except OSError as err:
+                    sock.close()
+                    raise OSError(err.errno, f"{ep.name}: cannot bind UDP {ep.host}:{ep.port}: {err.strerror}") from None
+                sock.setblocking(False)
+                self.socks.append(sock)
+        except OSError:
+            self.close()
+            raise
+
+    def print_banner(self) -> None:
+        pace = "unpaced" if self.speed == 0 else f"{self.speed:g}x real time"
+        print(f"tugswarm SITL: {len(self.endpoints) - 1} tugs + barge tracker, {pace}, "
+              f"physics {1.0 / self.sim.world.dt:g} Hz", file=self.out)
+        for ep in self.endpoints:
+            print(f"  {ep.name:<16} sysid {ep.sysid:<3} udp {ep.host}:{ep.port}", file=self.out)
+        first = self.endpoints[0]
+        print(f"  connect: mavproxy.py --master udpout:{first.host}:{first.port}  "
+              f"(QGroundControl: a UDP link to {first.host}:{first.port})", file=self.out, flush=True)
+
+    def install_signal_handlers(self) -> None:
+        def stop(signum: int, frame: object) -> None:
+            del signum, frame
+            self.stopping = True
+        signal.signal(signal.SIGINT, stop)
+        signal.signal(signal.SIGTERM, stop)
+
+    def _drain(self) -> None:
+        sim = self.sim
+        for i, sock in enumerate(self.socks):
+            while True:
+                try:
+                    data, addr = sock.recvfrom(65535)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:  # e.g. ICMP port unreachable from a vanished client (Linux reports it)
+                    break
+                sim.receive(i, data, addr)
+
+    def _send(self) -> None:
+        for i, sock in enumerate(self.socks):
+            for addr, data in self.sim.poll(i):
+                try:
+                    sock.sendto(data, addr)
+                except OSError:
+                    pass  # a client that went away; it expires after client_timeout_s
+
+    def run(self, duration_s: float | None = None, status_every_s: float = 0.0) -> None:
+        """Run until stopped (or for ``duration_s`` of sim time)."""
+        sim = self.sim
+        wall0 = time.monotonic()
+        sim0 = sim.t
+        next_clock = sim.t
+        next_status = sim.t + status_every_s if status_every_s > 0 else float("inf")
+        while not self.stopping and (duration_s is None or sim.t - sim0 < duration_s - 1e-9):
+            self._drain()
+            loop_step = sim.is_loop_step
+            sim.step()
+            if loop_step:
+                self._send()
+            if self.on_clock is not None and sim.t >= next_clock:
+                self.on_clock(sim.t, self.speed)
+                next_clock += self.clock_period_s
+            if sim.t >= next_status:
+                lag = (time.monotonic() - wall0) - (sim.t - sim0) / self.speed if self.speed else 0.0
+                print(f"t={sim.t:8.1f} s  lag={max(lag, 0.0):6.2f} s", file=self.out, flush=True)
+                next_status += status_every_s
+            if self.speed > 0:
+                # packets that arrive meanwhile wait in the socket buffer for the next step's drain
+                # (at most one physics step of latency, less than Rover's 20 ms loop)
+                wait = wall0 + (sim.t - sim0) / self.speed - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+
+    def counters_report(self) -> str:
+        lines = []
+        for ep, vehicle in zip(self.endpoints, self.sim.vehicles, strict=True):
+            c = vehicle.counters
+            lines.append(f"  {ep.name:<16} rx {c.rx_packets} pkts (bad crc {c.rx_bad_crc}, malformed {c.rx_malformed}, "
+                         f"unknown {c.rx_unknown_msgid}, other target {c.rx_other_target}, unhandled "
+                         f"{c.rx_unhandled}), {c.commands} commands, tx {c.tx_packets} pkts")
+        return "\n".join(lines)
+
+    def close(self) -> None:
+        for sock in self.socks:
+            sock.close()
+        self.socks = []
