@@ -171,19 +171,21 @@ def _local(
 
 
 def _beta(obstacles: list[_Obstacle]) -> tuple[float, float, float]:
-    """``beta_i`` and ``grad beta_i`` by the product rule (eq. 1), left to right."""
-    beta = 1.0
-    for ob in obstacles:
-        beta *= ob[0]
+    """``beta_i`` and ``grad beta_i`` by the product rule (eq. 1), each product left to right.
+
+    ``prod_{k != j} b_k`` is the running prefix ``b_0 ... b_{j-1}`` continued by ``math.prod``
+    over ``b_{j+1} ...``: the same multiplications in the same order as the double loop of a
+    direct transcription, in O(M) Python steps instead of O(M^2).
+    """
+    bs = [ob[0] for ob in obstacles]
+    beta = math.prod(bs, start=1.0)
     bx = by = 0.0
-    for j, (_, db, sx, sy) in enumerate(obstacles):
-        others = 1.0
-        for k, ob in enumerate(obstacles):
-            if k != j:
-                others *= ob[0]
-        w = others * db
+    prefix = 1.0
+    for j, (b, db, sx, sy) in enumerate(obstacles):
+        w = math.prod(bs[j + 1 :], start=prefix) * db
         bx += w * sx
         by += w * sy
+        prefix *= b
     return beta, bx, by
 
 

@@ -117,6 +117,7 @@ class Hull:
     normals: np.ndarray = field(init=False, repr=False)
     _edges: tuple[tuple[float, ...], ...] = field(init=False, repr=False)
     _next: np.ndarray = field(init=False, repr=False)
+    _columns: tuple[np.ndarray, ...] = field(init=False, repr=False)
     _vertex_normals: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -170,6 +171,10 @@ class Hull:
             ("perimeter", float(np.sum(lengths))), ("area", float(ring.area)),
             ("edge_lengths", lengths), ("tangents", t), ("normals", n),
             ("_edges", edges), ("_next", nxt), ("_vertex_normals", vn),
+            # 1-D columns (vertices with vertex 0 repeated at the end): numpy gathers from 1-D
+            # arrays are several times faster than row gathers from (K, 2) ones
+            ("_columns", (np.append(v[:, 0], v[0, 0]), np.append(v[:, 1], v[0, 1]),
+                          t[:, 0].copy(), t[:, 1].copy(), lengths)),
         ):
             object.__setattr__(self, name, value)
 
@@ -216,33 +221,38 @@ class Hull:
     def _project_xy(self, px: float, py: float) -> tuple[float, float, bool, int, float, float, float]:
         """Hot path: ``(qx, qy, on_edge, index, tx, ty, signed_distance)`` for one point.
 
-        The first edge attaining the minimum distance wins (ties only on the inner medial axis,
-        or at a vertex where both adjacent edges give that same vertex).
+        Per edge: the foot parameter ``s`` clipped to the segment and the squared distance to
+        that foot; the first edge attaining the minimum wins (ties only on the inner medial axis,
+        or at a vertex both adjacent edges reach). Then ``rbar`` is snapped to the exact vertex
+        when the foot is clipped. :meth:`closest_boundary_points` does the same arithmetic.
         """
         best = math.inf
-        qx = qy = tx = ty = 0.0
-        on_edge = False
-        index = 0
+        bi = 0
+        bs = 0.0
         outside = False
-        k = len(self._edges)
-        for i, (ax, ay, bx, by, ex, ey, length) in enumerate(self._edges):
+        edges = self._edges
+        for i, (ax, ay, _, _, ex, ey, length) in enumerate(edges):
             rx = px - ax
             ry = py - ay
             if rx * ey - ry * ex > 0.0:  # (p - a) . outward normal > 0
                 outside = True
             s = rx * ex + ry * ey
-            if s <= 0.0:
-                cx, cy, edge, j = ax, ay, False, i
-            elif s >= length:
-                cx, cy, edge, j = bx, by, False, (i + 1) % k
-            else:
-                cx, cy, edge, j = ax + s * ex, ay + s * ey, True, i
-            dx = px - cx
-            dy = py - cy
+            sc = 0.0 if s <= 0.0 else (length if s >= length else s)
+            dx = rx - sc * ex
+            dy = ry - sc * ey
             dist2 = dx * dx + dy * dy
             if dist2 < best:
-                best, qx, qy, on_edge, index, tx, ty = dist2, cx, cy, edge, j, ex, ey
-        dist = math.sqrt(best)
+                best, bi, bs = dist2, i, s
+        ax, ay, bx, by, tx, ty, length = edges[bi]
+        if bs <= 0.0:
+            qx, qy, on_edge, index = ax, ay, False, bi
+        elif bs >= length:
+            qx, qy, on_edge, index = bx, by, False, (bi + 1) % len(edges)
+        else:
+            qx, qy, on_edge, index = ax + bs * tx, ay + bs * ty, True, bi
+        dx = px - qx
+        dy = py - qy
+        dist = math.sqrt(dx * dx + dy * dy)
         return qx, qy, on_edge, index, tx, ty, (dist if outside else -dist)
 
     def closest_boundary_point(self, p: Any) -> BoundaryPoint:
@@ -262,43 +272,76 @@ class Hull:
         )
 
     # ----------------------------------------------------------------- batch (numpy)
+    def _project_arrays(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Hot path, batch: ``(qx, qy, on_edge, index, tx, ty, sd)`` as (N,) arrays.
+
+        Same arithmetic as :meth:`_project_xy`, so equal bit for bit. Written with one pass per
+        edge over (N,) arrays and arithmetic instead of masked assignment (both ~5x faster in
+        numpy than (N, K) temporaries or ``np.where`` on random masks).
+        """
+        best = idx = outside = None
+        for i, (ax, ay, _, _, ex, ey, length) in enumerate(self._edges):
+            rx = x - ax
+            ry = y - ay
+            out = rx * ey - ry * ex > 0.0
+            s = rx * ex + ry * ey
+            sc = np.minimum(np.maximum(s, 0.0), length)
+            dx = rx - sc * ex
+            dy = ry - sc * ey
+            dist2 = dx * dx + dy * dy
+            if best is None:
+                best, outside = dist2, out
+                idx = np.zeros(len(x), dtype=np.intp)
+            else:
+                closer = dist2 < best  # strict: the first minimum wins, as in _project_xy
+                idx += closer * (i - idx)
+                np.minimum(best, dist2, out=best)
+                outside |= out
+        vx, vy, tx_all, ty_all, lengths = self._columns
+        ax, ay, tx, ty = vx[idx], vy[idx], tx_all[idx], ty_all[idx]
+        s = (x - ax) * tx + (y - ay) * ty  # the winner's s, recomputed with the loop's arithmetic
+        lo = s <= 0.0
+        hi = s >= lengths[idx]
+        on_edge = ~(lo | hi)
+        # rbar: a + s t on the edge, exactly a at lo, exactly the next vertex at hi (its s = 0)
+        index = idx + hi
+        step = s * on_edge
+        qx = vx[index] + step * tx
+        qy = vy[index] + step * ty
+        index[index == len(self._edges)] = 0
+        dx = x - qx
+        dy = y - qy
+        dist = np.sqrt(dx * dx + dy * dy)
+        sd = dist * (2.0 * outside - 1.0)
+        return qx, qy, on_edge, index, tx, ty, sd
+
     def closest_boundary_points(self, points: Any) -> BoundaryProjection:
         """Vectorised :meth:`closest_boundary_point` for (N, 2) points; same arithmetic, so the
         results equal the one-point form bit for bit."""
         p = np.asarray(points, dtype=float).reshape(-1, 2)
-        v = self.vertices
-        nxt = self._next
-        t = self.tangents
-        rx = p[:, 0:1] - v[:, 0]  # (N, K)
-        ry = p[:, 1:2] - v[:, 1]
-        outside = np.any(rx * t[:, 1] - ry * t[:, 0] > 0.0, axis=1)
-        s = rx * t[:, 0] + ry * t[:, 1]
-        lo = s <= 0.0
-        hi = s >= self.edge_lengths
-        cx = np.where(lo, v[:, 0], np.where(hi, nxt[:, 0], v[:, 0] + s * t[:, 0]))
-        cy = np.where(lo, v[:, 1], np.where(hi, nxt[:, 1], v[:, 1] + s * t[:, 1]))
-        dx = p[:, 0:1] - cx
-        dy = p[:, 1:2] - cy
-        best = np.argmin(dx * dx + dy * dy, axis=1)
-        rows = np.arange(len(p))
-        q = np.column_stack((cx[rows, best], cy[rows, best]))
-        on_edge = ~(lo[rows, best] | hi[rows, best])
-        k = len(v)
-        index = np.where(hi[rows, best], (best + 1) % k, best)
-        tb = t[best]
-        dxb, dyb = dx[rows, best], dy[rows, best]
-        dist = np.sqrt(dxb * dxb + dyb * dyb)
-        sd = np.where(outside, dist, -dist)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            radial = np.column_stack((dxb / sd, dyb / sd))
-        normal = np.where(
-            on_edge[:, None], self.normals[best],
-            np.where((sd > 0.0)[:, None], radial, self._vertex_normals[index]),
-        )
+        x = np.ascontiguousarray(p[:, 0])
+        y = np.ascontiguousarray(p[:, 1])
+        qx, qy, on_edge, index, tx, ty, sd = self._project_arrays(x, y)
         return BoundaryProjection(
-            point=q, on_edge=on_edge, index=index,
-            tangent=np.where(on_edge[:, None], tb, 0.0), normal=normal, signed_distance=sd,
+            point=np.column_stack((qx, qy)), on_edge=on_edge, index=index,
+            tangent=np.column_stack((tx * on_edge, ty * on_edge)),
+            normal=self._normals_at(x - qx, y - qy, on_edge, index, sd),
+            signed_distance=sd,
         )
+
+    def _normals_at(
+        self, dx: np.ndarray, dy: np.ndarray, on_edge: np.ndarray, index: np.ndarray,
+        sd: np.ndarray,
+    ) -> np.ndarray:
+        """(N, 2) outward normals (see :attr:`BoundaryPoint.normal`) from a projection."""
+        normal = np.column_stack((self._vertex_normals[:, 0][index],
+                                  self._vertex_normals[:, 1][index]))
+        normal[on_edge] = self.normals[index[on_edge]]
+        radial = ~on_edge & (sd > 0.0)
+        if np.any(radial):
+            normal[radial, 0] = dx[radial] / sd[radial]
+            normal[radial, 1] = dy[radial] / sd[radial]
+        return normal
 
     # ----------------------------------------------------------------- either form
     def signed_distance(self, p: Any) -> float | np.ndarray:
