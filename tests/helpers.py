@@ -228,3 +228,137 @@ def own_position(core: TugCore, t: float) -> np.ndarray:
     est = core.own.estimate(t)
     assert est is not None
     return est.position_m
+
+
+# --------------------------------------------------------------------------------------------------
+# The in-memory pair: real TugCores + real MavlinkSessions <-> MAVLink bytes <-> the real SITL
+# (sitl.sim.Sim: world, emulated Rover autopilots, vehicles). No sockets, no clock: sim time only.
+# --------------------------------------------------------------------------------------------------
+
+
+class SitlPair:
+    """Closes the loop between tug cores and the SITL in memory (h11's ConnectionPair for a control loop).
+
+    Per physics step of the SITL: each vehicle's outgoing MAVLink bytes go through the tug's
+    `MavlinkSession` into its core; at the control rate each core gets the barge pose (the world's
+    truth: the barge bridge is not part of this pair), the other tugs' published states (an in-memory
+    zenoh with an optional latency and loss model, seeded) and a Tick; what the core returns is encoded
+    by the session and delivered to the vehicle as a client named ``"daemon"``. A second client,
+    ``"gcs"``, lets a test act as a human at a ground station.
+
+    Args:
+        config: the fleet config; every tug in it has a core unless ``tug_ids`` says otherwise.
+        link_up: per tug id, False to cut its MAVLink link (both directions) from the next step on.
+        barge_up: False stops the barge poses.
+    """
+
+    def __init__(self, config: FleetConfig, tug_ids: list[str] | None = None, *, latency_s: float = 0.0,
+                 loss: float = 0.0, seed: int = 0) -> None:
+        from sitl.sim import Sim
+        from tugswarm.codec.mavlink import MavlinkSession
+
+        self.config = config
+        self.sim = Sim.from_config(config)
+        self.ids = [t.id for t in config.tugs]
+        self.cored = self.ids if tug_ids is None else tug_ids
+        self.cores = {i: TugCore(config, i) for i in self.cored}
+        self.sessions = {i: MavlinkSession(vehicle_sysid=config.tug(i).sysid, link_timeout_s=config.timeouts.link_s)
+                         for i in self.cored}
+        self.link_up = dict.fromkeys(self.ids, True)
+        self.barge_up = True
+        self.latency_s, self.loss = latency_s, loss
+        self.rng = np.random.default_rng(seed)
+        self.dt = self.sim.world.dt
+        self.tick_every = max(1, round(1.0 / (config.rates.control_hz * self.dt)))
+        self.k = 0
+        self.barge_seq = 0
+        self.log: list[tuple[float, str, Any]] = []
+        """Every command a core returned: (t, tug id, command)."""
+        self._bus: list[tuple[float, str, Any]] = []  # (deliver at, publisher, TugState)
+        self._pending: dict[str, list[Any]] = {i: [] for i in self.cored}
+
+    @property
+    def t(self) -> float:
+        return round(self.sim.t, 9)
+
+    def index(self, tug_id: str) -> int:
+        return self.ids.index(tug_id)
+
+    def autopilot(self, tug_id: str) -> Any:
+        return self.sim.autopilots[self.index(tug_id)]
+
+    def broadcast(self, message: Any) -> None:
+        """Put a fleet message (a `FleetCommand`) on every core's inbox for the next control tick."""
+        for i in self.cored:
+            self._pending[i].append(Received(t=self.t, message=message))
+
+    def start(self, seq: int = 1) -> None:
+        self.broadcast(FleetCommand(kind=FleetCommandKind.START, seq=seq, t=self.t, issuer="launcher"))
+
+    def gcs_set_mode(self, tug_id: str, mode: int) -> None:
+        """A human at a ground station (sysid 255) changes the mode with DO_SET_MODE."""
+        from pymavlink.dialects.v20 import ardupilotmega as ml
+
+        mav = ml.MAVLink(None, srcSystem=255, srcComponent=190)
+        msg = mav.command_long_encode(self.config.tug(tug_id).sysid, 1, 176, 0, 1, mode, 0, 0, 0, 0, 0)
+        self.sim.receive(self.index(tug_id), bytes(msg.pack(mav)), "gcs")
+
+    def step(self) -> None:
+        sim = self.sim
+        sim.step()
+        t = self.t
+        events: dict[str, list[Any]] = {i: [] for i in self.cored}
+        for n, i in enumerate(self.ids):
+            for client, data in sim.poll(n):
+                if i in events and client == "daemon" and self.link_up[i]:
+                    events[i] += self.sessions[i].receive(data, t)
+        control = self.k % self.tick_every == 0
+        if control:
+            pose = None
+            if self.barge_up:
+                b = sim.world.barge_state()
+                self.barge_seq += 1
+                pose = BargePose(seq=self.barge_seq, t=t, x_m=float(b.position_m[0]), y_m=float(b.position_m[1]),
+                                 yaw_rad=float(b.yaw_rad), vx_mps=float(b.velocity_world_mps[0]),
+                                 vy_mps=float(b.velocity_world_mps[1]), yaw_rate_radps=0.0, cov_xx_m2=1e-4,
+                                 cov_xy_m2=0.0, cov_yy_m2=1e-4, var_yaw_rad2=1e-4)
+            due = [(a, p, m) for a, p, m in self._bus if a <= t + 1e-9]
+            self._bus = [(a, p, m) for a, p, m in self._bus if a > t + 1e-9]
+            for i in self.cored:
+                if pose is not None:
+                    events[i].append(Received(t=t, message=pose))
+                events[i] += [Received(t=t, message=m, key_id=p) for _, p, m in due if p != i]
+                events[i] += self._pending[i]
+                self._pending[i] = []
+                events[i].append(Tick(t=t))
+        for i in self.cored:
+            n = self.index(i)
+            frames = self.sessions[i].on_tick(t) if control else []
+            for event in events[i]:
+                for cmd in self.cores[i].handle(event):
+                    self.log.append((t, i, cmd))
+                    if isinstance(cmd, Publish):
+                        if cmd.kind is PublishKind.STATE and self.rng.random() >= self.loss:
+                            self._bus.append((t + self.latency_s, i, cmd.message))
+                    elif isinstance(cmd, (vh.SetMode, vh.Arm, vh.VelocitySetpoint)):
+                        frames.append(self.sessions[i].encode(cmd))
+            if self.link_up[i]:
+                for frame in frames:
+                    sim.receive(n, frame, "daemon")
+        self.k += 1
+
+    def run(self, seconds: float) -> None:
+        for _ in range(int(round(seconds / self.dt))):
+            self.step()
+
+    def commands(self, tug_id: str, since: float = -1.0) -> list[Any]:
+        """Vehicle commands the core of ``tug_id`` returned at or after ``since``."""
+        return [c for t, i, c in self.log if i == tug_id and t >= since and isinstance(c, (vh.SetMode, vh.Arm, vh.VelocitySetpoint))]
+
+    def clearance(self, tug_id: str) -> float:
+        """The tug's true hull clearance (SITL truth, barge frame, minus the field's robot radius)."""
+        ts, b = self.sim.world.tug_state(), self.sim.world.barge_state()
+        p = ts.position_m[self.index(tug_id)] - b.position_m
+        c, s = math.cos(-b.yaw_rad), math.sin(-b.yaw_rad)
+        r = np.array([c * p[0] - s * p[1], s * p[0] + c * p[1]])
+        return float(self.config.hull.signed_distance(r)) - self.config.field.robot_radius
