@@ -15,6 +15,7 @@ This is an imperative shell: it reads the config, the clock (wall time) and prin
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import sys
@@ -123,6 +124,7 @@ def run_study(cfg: FleetConfig, trials: int, seed: int, laws: list[str], *,
     starts = start_positions(cfg, trials, seed)
     sim = swarm_params(cfg, horizon_s=horizon_s)
     q_opt = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin).q
+    digest = hashlib.sha256(np.ascontiguousarray(starts).tobytes()).hexdigest()[:16]  # same trials for every law
     rows = []
     for name in laws:
         law = make_law(name)
@@ -131,6 +133,7 @@ def run_study(cfg: FleetConfig, trials: int, seed: int, laws: list[str], *,
         wall = time.perf_counter() - began
         row = summarise(name, result, starts, cfg, q_opt, sim)
         row["seed"] = seed
+        row["starts_digest"] = digest
         row["wall_time_s"] = wall
         row["cpu_time_s"] = time.process_time() - cpu
         rows.append(row)
