@@ -70,7 +70,7 @@ def sitl_mission(run_dir: Path, config: Any, seconds: float, *, tug_ids: list[st
     from tugswarm.config import config_to_table
     from tugswarm.core.messages import BargePose, FleetCommand, FleetCommandKind
     from tugswarm.loop import build, pump
-    from tugswarm.record import LogHeader, MavlinkIn, MavlinkOut, MissionRecorder, TickIn, ZenohIn, ZenohOut
+    from tugswarm.record import LogHeader, MavlinkIn, MavlinkOut, MissionRecorder, TickIn, ZenohIn, ZenohOut, git_describe
 
     sim = Sim.from_config(config)
     all_ids = [t.id for t in config.tugs]
@@ -81,7 +81,7 @@ def sitl_mission(run_dir: Path, config: Any, seconds: float, *, tug_ids: list[st
     for i in ids:
         cores[i] = build(config, i)
         header = LogHeader(tug_id=i, config=table, seed=config.fleet.seed, tugswarm_version=__version__,
-                           git_describe="test", epoch_offset_s=EPOCH_S, extra={"harness": "sitl_mission"})
+                           git_describe=git_describe(), epoch_offset_s=EPOCH_S, extra={"harness": "sitl_mission"})
         recorders[i] = MissionRecorder.in_run_dir(run_dir, header)
     dt = sim.world.dt
     tick_every = max(1, round(1.0 / (config.rates.control_hz * dt)))

@@ -72,7 +72,7 @@ def test_the_log_header_carries_config_seed_and_versions(run_dir: Path) -> None:
     header, _ = read_mission_log(run_dir / "tugs" / "tug2" / "mission.mcap")
     assert header.tug_id == "tug2" and header.seed == demo_config().fleet.seed
     assert header.config == json.loads(json.dumps(config_to_table(demo_config())))
-    assert header.git_describe == "test" and header.epoch_offset_s == EPOCH_S
+    assert header.git_describe and header.epoch_offset_s == EPOCH_S
 
 
 @pytest.mark.integration

@@ -177,6 +177,7 @@ def replay_log(path: str | Path, overrides: list[str] | None = None, on_step: On
         result.corruption = err
         return result
     result.header, result.tug_id = reader.header, reader.header.tug_id
+    result.notes += _version_notes(reader.header)
     try:
         config = parse_config(dict(reader.header.config), str(path))
         core, codecs = build(config, reader.header.tug_id)
@@ -220,6 +221,22 @@ def replay_log(path: str | Path, overrides: list[str] | None = None, on_step: On
     for _ in groups:  # the rest of the log: count it and check its integrity
         pass
     return result
+
+
+def _version_notes(header: LogHeader) -> list[str]:
+    """Say so when the code replaying differs from the code that logged (a divergence is then expected)."""
+    from tugswarm import __version__
+    from tugswarm.record.recorder import git_describe
+
+    notes = []
+    if header.tugswarm_version != __version__:
+        notes.append(f"logged by tugswarm {header.tugswarm_version}, replayed by {__version__}")
+    now = git_describe()
+    if header.git_describe and now and header.git_describe != now:
+        notes.append(f"logged at git {header.git_describe}, replaying at git {now}")
+    elif header.git_describe and now.endswith("-dirty"):
+        notes.append(f"replaying from a modified tree ({now}): uncommitted changes may diverge")
+    return notes
 
 
 def find_logs(target: str | Path, tug_ids: list[str] | None = None) -> list[Path]:

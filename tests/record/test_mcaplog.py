@@ -254,6 +254,7 @@ def test_a_daemon_killed_mid_run_leaves_a_readable_prefix(tmp_path: Path) -> Non
     assert got == [TickIn(i * 0.01) for i in range(len(got))]
 
 
-def test_negative_times_are_refused_with_the_field_named(tmp_path: Path) -> None:
+@pytest.mark.parametrize("t", [-0.5, math.nan, math.inf])
+def test_negative_and_non_finite_times_are_refused_with_the_field_named(tmp_path: Path, t: float) -> None:
     with MissionLogWriter(tmp_path / "n.mcap", HEADER) as w, pytest.raises(ValueError, match="t:"):
-        w.write(TickIn(-0.5))
+        w.write(TickIn(t))

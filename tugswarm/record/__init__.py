@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from tugswarm.record.mcaplog import CorruptLogError, LogHeader, MissionLogReader, MissionLogWriter, read_mission_log
 from tugswarm.record.records import (
+    INBOUND_TYPES,
     CoreError,
     CoreOut,
     Inbound,
@@ -25,7 +26,7 @@ from tugswarm.record.records import (
     ZenohIn,
     ZenohOut,
 )
-from tugswarm.record.recorder import MissionRecorder, tug_log_paths
+from tugswarm.record.recorder import MissionRecorder, git_describe, tug_log_paths
 from tugswarm.record.tlog import TlogWriter, read_tlog
 
 __all__ = [
@@ -34,6 +35,7 @@ __all__ = [
     "MissionLogReader",
     "MissionLogWriter",
     "read_mission_log",
+    "INBOUND_TYPES",
     "CoreError",
     "CoreOut",
     "Inbound",
@@ -47,6 +49,7 @@ __all__ = [
     "ZenohOut",
     "MissionRecorder",
     "tug_log_paths",
+    "git_describe",
     "TlogWriter",
     "read_tlog",
 ]

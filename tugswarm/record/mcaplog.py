@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import struct
 import zlib
 from collections.abc import Iterator, Mapping
@@ -151,18 +152,18 @@ def _b64(data: bytes) -> str:
 
 def _encode(record: LogRecord, tug_id: str) -> bytes:
     t = float(record.t)
+    # The hot channels are spliced as text (3x faster than json.dumps; a finite float's repr is
+    # exactly what json writes, and _ns() has already refused non-finite times).
     if isinstance(record, MavlinkIn | MavlinkOut):
-        body: dict[str, Any] = {"t": t, "data": _b64(record.data)}
-    elif isinstance(record, ZenohIn):
-        body = {"t": t, "key": record.key, "data": _b64(record.data), "kind": record.kind}
-    elif isinstance(record, ZenohOut):
-        body = {"t": t, "key": record.key, "data": _b64(record.data), "kind": "put"}
-    elif isinstance(record, TickIn):
-        body = {"t": t}
-    elif isinstance(record, CoreOut):
-        # Spliced as text so the stored command is byte-for-byte its canonical form.
-        return f'{{"out":{record.canonical},"t":{json.dumps(t)}}}'.encode()
-    elif isinstance(record, LogOut):
+        return f'{{"t":{t!r},"data":"{_b64(record.data)}"}}'.encode()
+    if isinstance(record, TickIn):
+        return f'{{"t":{t!r}}}'.encode()
+    if isinstance(record, CoreOut):  # so the stored command is byte-for-byte its canonical form
+        return f'{{"out":{record.canonical},"t":{t!r}}}'.encode()
+    if isinstance(record, ZenohIn | ZenohOut):
+        kind = record.kind if isinstance(record, ZenohIn) else "put"
+        return f'{{"t":{t!r},"key":{json.dumps(record.key)},"data":"{_b64(record.data)}","kind":"{kind}"}}'.encode()
+    if isinstance(record, LogOut):
         ns = _ns(t)
         body = {
             "timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
@@ -177,6 +178,8 @@ def _encode(record: LogRecord, tug_id: str) -> bytes:
 
 
 def _ns(t: float) -> int:
+    if not (isinstance(t, int | float) and math.isfinite(t)):
+        raise ValueError(f"t: must be a finite time in seconds, got {t!r}")
     ns = round(t * 1e9)
     if not 0 <= ns < 2**64:
         raise ValueError(f"t: must be a non-negative time in seconds, got {t!r}")

@@ -11,6 +11,7 @@ Impure (files). The run-directory layout it writes into is in ``docs/logs.md``:
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -21,7 +22,22 @@ from tugswarm.record.tlog import TlogWriter
 if TYPE_CHECKING:
     from tugswarm.loop import Step
 
-__all__ = ["MissionRecorder", "tug_log_paths"]
+__all__ = ["MissionRecorder", "tug_log_paths", "git_describe"]
+
+
+def git_describe(path: str | Path | None = None) -> str:
+    """``git describe --always --dirty --tags`` of the tree holding ``path`` (default: this package).
+
+    For the log header (`LogHeader.git_describe`); "" when git or the repository is not there (an
+    installed wheel), so a daemon never fails for want of it.
+    """
+    where = Path(path) if path is not None else Path(__file__).resolve().parent
+    try:
+        proc = subprocess.run(["git", "-C", str(where), "describe", "--always", "--dirty", "--tags"],
+                              capture_output=True, text=True, timeout=5, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return proc.stdout.strip() if proc.returncode == 0 else ""
 
 
 def tug_log_paths(run_dir: str | Path, tug_id: str, restart: int = 0) -> tuple[Path, Path]:

@@ -8,10 +8,10 @@ daemon is compid 191). ``mavlogdump.py telemetry.tlog`` and MAVExplorer read it 
 
 Framing: received bytes arrive in any split (a datagram holding several frames, a serial chunk
 ending mid-frame), and a tlog entry must hold exactly one frame, so each direction keeps its own
-pymavlink parser (no file, fed with ``parse_buffer``, as `tugswarm.codec.mavlink` does) and every
-complete frame it returns is written with its raw bytes (``get_msgbuf``). Bytes that are not a frame
-(garbage, bad CRC) are counted in `TlogWriter.skipped` and not written: a tlog entry that does not
-parse would make readers lose their timestamp alignment. The mission log keeps those bytes anyway.
+framer (`_Framer`: MAVLink's length byte and CRC, as pymavlink's parser frames, without decoding the
+fields) and every complete frame is written with its raw bytes. Bytes that are not a frame (garbage,
+bad CRC) are counted in `TlogWriter.skipped` and not written: a tlog entry that does not parse would
+make readers lose their timestamp alignment. The mission log keeps those bytes anyway.
 
 Time: the core's clock ``t`` is monotonic (or sim) seconds; the writer adds ``epoch_offset_s`` (the
 shell measures ``time.time() - t`` once at start, or uses the run's start epoch under a sim clock)
@@ -40,28 +40,66 @@ TLOG_TIMESTAMP = struct.Struct(">Q")
 
 
 class _Framer:
-    """Splits a byte stream into whole MAVLink frames (pymavlink's robust parser)."""
+    """Splits a byte stream into whole MAVLink frames, checked by their CRC.
+
+    Framing by the length byte, as pymavlink's parser does, but without decoding the fields (a
+    third of the cost): find a start byte, wait for the whole frame, check its CRC (with the
+    message's CRC_EXTRA from the ardupilotmega dialect). A bad CRC, or a message id the dialect does
+    not know (its CRC cannot be checked), means the start byte was garbage: skip it, look further.
+    """
 
     def __init__(self) -> None:
-        self._mav = _ml.MAVLink(None)
-        self._mav.robust_parsing = True
+        self._buf = bytearray()
         self.skipped = 0
 
     def feed(self, data: bytes) -> list[bytes]:
+        buf = self._buf
+        buf += data
         frames: list[bytes] = []
-        try:
-            msgs = self._mav.parse_buffer(data) or []
-        except Exception:  # pymavlink with robust parsing should not raise; resync if it does
-            self._mav = _ml.MAVLink(None)
-            self._mav.robust_parsing = True
-            self.skipped += 1
-            return frames
-        for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
+        pos, n = 0, len(buf)
+        while pos < n:
+            stx = buf[pos]
+            if stx != _ml.PROTOCOL_MARKER_V2 and stx != _ml.PROTOCOL_MARKER_V1:
+                nxt = _next_stx(buf, pos + 1)
                 self.skipped += 1
+                pos = n if nxt < 0 else nxt
                 continue
-            frames.append(bytes(msg.get_msgbuf()))
+            if pos + 3 > n:
+                break
+            length = _frame_length(buf, pos)
+            assert length is not None
+            if pos + length > n:
+                break
+            frame = bytes(buf[pos : pos + length])
+            if _crc_ok(frame):
+                frames.append(frame)
+                pos += length
+            else:
+                self.skipped += 1
+                nxt = _next_stx(buf, pos + 1)
+                pos = n if nxt < 0 else nxt
+        del buf[:pos]
         return frames
+
+
+def _next_stx(buf: bytearray, start: int) -> int:
+    a = buf.find(_ml.PROTOCOL_MARKER_V2, start)
+    b = buf.find(_ml.PROTOCOL_MARKER_V1, start)
+    return b if a < 0 else a if b < 0 else min(a, b)
+
+
+def _crc_ok(frame: bytes) -> bool:
+    if frame[0] == _ml.PROTOCOL_MARKER_V2:
+        header, msg_id = _ml.HEADER_LEN_V2, frame[7] | frame[8] << 8 | frame[9] << 16
+        signed = frame[2] & _ml.MAVLINK_IFLAG_SIGNED
+    else:
+        header, msg_id, signed = _ml.HEADER_LEN_V1, frame[5], 0
+    msg_type = _ml.mavlink_map.get(msg_id)
+    if msg_type is None:
+        return False  # unknown to ardupilotmega: uncheckable, and far more often garbage than a frame
+    end = header + frame[1]
+    crc = _ml.x25crc(frame[1:end] + bytes([msg_type.crc_extra])).crc
+    return crc == (frame[end] | frame[end + 1] << 8) and (not signed or len(frame) == end + 2 + 13)
 
 
 def split_frames(data: bytes) -> list[bytes]:

@@ -1,0 +1,98 @@
+"""Benchmark: replay speed of a mission log, and what recording costs the live loop.
+
+A log of a few minutes of one tug is generated first: the demo fleet in the SITL (`sitl.sim.Sim`),
+the real `TugCore` for tug1 through `tugswarm.loop.pump`, recorded by `MissionRecorder` (the test
+harness ``tests/record_support.sitl_mission``). Then, each ``--repeats`` times, medians printed:
+
+- ``read``: `MissionLogReader` over the whole file (CRC checks, JSON/base64 decode), the baseline;
+- ``replay``: `tugswarm.replay.replay_log` (read + decode through the codecs + the core + encode +
+  exact comparison): records/s and logged seconds per wall second, and its ratio to ``read``;
+- ``pump``: the logged inputs through a fresh core without a sink vs ``pump+record`` with a
+  `MissionRecorder` (mcap + tlog) as sink: the recording overhead of a live daemon per step.
+
+Run: ``python bench/bench_replay.py [--seconds 180] [--repeats 5]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))  # the SITL mission harness lives with the tests
+
+from record_support import demo_config, sitl_mission  # noqa: E402
+
+from tugswarm.loop import build, pump  # noqa: E402
+from tugswarm.record import INBOUND_TYPES, MissionLogReader, MissionRecorder  # noqa: E402
+from tugswarm.replay import replay_log  # noqa: E402
+
+
+def _median_time(fn, repeats: int) -> float:  # noqa: ANN001
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=180.0, help="sim seconds of the generated mission")
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+
+    work = Path(tempfile.mkdtemp(prefix="bench_replay_"))
+    cfg = demo_config()
+    t0 = time.perf_counter()
+    sitl_mission(work, cfg, args.seconds, tug_ids=["tug1"], start_at_s=2.0)
+    gen_s = time.perf_counter() - t0
+    log = work / "tugs" / "tug1" / "mission.mcap"
+    reader = MissionLogReader(log)
+    records = list(reader.records())
+    inputs = [r for r in records if isinstance(r, INBOUND_TYPES)]
+    span_s = inputs[-1].t - inputs[0].t
+    size = log.stat().st_size
+    print(f"mission: {args.seconds:.0f} s sim of tug1 (demo config), generated in {gen_s:.1f} s wall")
+    print(f"log: {size / 1e6:.2f} MB, {len(records)} records ({len(inputs)} inputs), {span_s:.1f} s logged, "
+          f"{(work / 'tugs' / 'tug1' / 'telemetry.tlog').stat().st_size / 1e6:.2f} MB tlog")
+
+    check = replay_log(log)
+    assert check.identical and check.corruption is None, check.verdict()
+
+    read_s = _median_time(lambda: sum(1 for _ in MissionLogReader(log).records()), args.repeats)
+    replay_s = _median_time(lambda: replay_log(log), args.repeats)
+
+    def run_pump(sink_dir: Path | None) -> None:
+        core, codecs = build(cfg, "tug1")
+        if sink_dir is None:
+            for _ in pump(core, codecs, inputs):
+                pass
+            return
+        with MissionRecorder.in_run_dir(sink_dir, reader.header) as rec:
+            for _ in pump(core, codecs, inputs, sink=rec):
+                pass
+
+    pump_s = _median_time(lambda: run_pump(None), args.repeats)
+    rec_s = _median_time(lambda: run_pump(work / "rerecord"), args.repeats)
+
+    n = len(records)
+    print(f"\nmedians of {args.repeats} runs:")
+    print(f"  read (baseline)   {read_s:7.3f} s  {n / read_s:10.0f} records/s")
+    print(f"  replay            {replay_s:7.3f} s  {n / replay_s:10.0f} records/s  "
+          f"{span_s / replay_s:7.1f} logged s per wall s   ratio replay/read {replay_s / read_s:.2f}")
+    print(f"  pump (no sink)    {pump_s:7.3f} s  {len(inputs) / pump_s:10.0f} inputs/s  "
+          f"{1e6 * pump_s / len(inputs):7.1f} us per input")
+    print(f"  pump + record     {rec_s:7.3f} s  {len(inputs) / rec_s:10.0f} inputs/s  "
+          f"{1e6 * rec_s / len(inputs):7.1f} us per input   recording overhead "
+          f"{1e6 * (rec_s - pump_s) / len(inputs):.1f} us per input ({100 * (rec_s / pump_s - 1):.0f} %)")
+    print(f"\n(files in {work})")
+
+
+if __name__ == "__main__":
+    main()
