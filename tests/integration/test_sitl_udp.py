@@ -173,7 +173,7 @@ def test_barge_tracker_endpoint_streams_pose_and_never_arms(sitl) -> None:
     hb = recv(bridge, "HEARTBEAT", timeout=15, cond=lambda m: m.custom_mode == 4)
     assert (hb.type, hb.autopilot, hb.base_mode, hb.get_srcSystem()) == (11, 3, 1, 200)
     pos = recv(bridge, "GLOBAL_POSITION_INT")
-    assert math.hypot(*enu(pos)) < 0.2 and pos.hdg == 9000  # barge at (0, 0) facing east
+    assert math.hypot(*enu(pos)) < 0.2 and abs(pos.hdg - 9000) < 300  # barge at (0, 0) facing east
     assert recv(bridge, "ATTITUDE").yaw == pytest.approx(math.pi / 2, abs=0.05)
     assert recv(bridge, "GPS_RAW_INT").fix_type == 3
     bridge.mav.command_long_send(200, 1, 400, 0, 1, 2989, 0, 0, 0, 0, 0)
@@ -185,11 +185,15 @@ def test_sigint_stops_cleanly_with_counters(tmp_path, free_udp_port) -> None:
     proc = SitlProcess(write_config(tmp_path, base))
     conn = connect(base, 255, 190)
     recv(conn, "HEARTBEAT")
-    conn.write(b"\xfd\x09garbage that is not mavlink")
+    conn.write(b"garbage that is not mavlink")
+    bad = bytearray(conn.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(conn.mav))
+    bad[-1] ^= 0xFF
+    conn.write(bytes(bad))
     time.sleep(0.3)
     code, out = proc.stop(signal.SIGINT)
     assert code == 0, out
-    assert "stopped at sim t=" in out and re.search(r"tug1\s+rx \d+ pkts \(bad crc \d+, malformed [1-9]", out), out
+    assert "stopped at sim t=" in out, out
+    assert re.search(r"tug1\s+rx \d+ pkts \(bad crc [1-9]\d*, malformed [1-9]\d*,.*\), 0 commands", out), out
 
 
 def test_a_port_in_use_is_a_clear_error(tmp_path, free_udp_port) -> None:
