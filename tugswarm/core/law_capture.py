@@ -58,7 +58,7 @@ from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
 from tugswarm.core.laws import LAWS, grouped_pairs, register_law, saturate
 
-__all__ = ["CaptureLaw", "arc_coordinates", "blocked_half_widths"]
+__all__ = ["CaptureLaw", "Plan", "arc_coordinates", "blocked_half_widths", "boundary_at"]
 
 _BIG = 1e300
 
@@ -79,6 +79,15 @@ def arc_coordinates(hull: Hull, proj_point: NDArray[np.float64], on_edge: NDArra
     offset = np.where(on_edge, (proj_point[:, 0] - v[:, 0]) * t[:, 0] + (proj_point[:, 1] - v[:, 1]) * t[:, 1], 0.0)
     offset = np.clip(offset, 0.0, hull.edge_lengths[k])
     return _edge_starts(hull)[k] + offset, k, offset
+
+
+def boundary_at(hull: Hull, s: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
+    """Boundary point, edge and offset at arc coordinates ``s`` (wrapped modulo the perimeter)."""
+    starts = _edge_starts(hull)
+    s = np.mod(np.asarray(s, dtype=float), hull.perimeter)
+    k = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(starts) - 1)
+    offset = np.minimum(s - starts[k], hull.edge_lengths[k])
+    return hull.vertices[k] + offset[:, None] * hull.tangents[k], k, offset
 
 
 def blocked_half_widths(hull: Hull, edge: NDArray[np.int64], offset: NDArray[np.float64],
@@ -116,8 +125,30 @@ def blocked_half_widths(hull: Hull, edge: NDArray[np.int64], offset: NDArray[np.
     return out[0], out[1]
 
 
-def _scatter_max(target: NDArray[np.float64], idx: NDArray[np.int64], values: NDArray[np.float64]) -> None:
-    np.maximum.at(target, idx, values)
+@dataclass(frozen=True, slots=True, eq=False)
+class Plan:
+    """What :meth:`CaptureLaw.plan` decided, per robot (arrays of length M) and per safety constraint."""
+
+    s: NDArray[np.float64]
+    """Arc coordinate of the robot's projection (counter-clockwise from vertex 0) [m]."""
+    clearance: NDArray[np.float64]
+    """Hull clearance ``e_i = sd_i - rho`` [m]."""
+    free_here: NDArray[np.bool_]
+    """The projection is a free landing point (not blocked by a neighbour it sees)."""
+    x_right: NDArray[np.float64]
+    """Arc offset of the nearest free point counter-clockwise (0 when free here) [m]."""
+    x_left: NDArray[np.float64]
+    """Arc offset (<= 0) of the nearest free point clockwise [m]."""
+    verified_right: NDArray[np.bool_]
+    verified_left: NDArray[np.bool_]
+    delta: NDArray[np.float64]
+    """Arc offset of the landing point (``+-1e300``: circulate, no landing point known) [m]."""
+    nominal: NDArray[np.float64]
+    """(M, 2) nominal velocity [m/s] (0 for attached robots)."""
+    cons_robot: NDArray[np.int64]
+    """Robot of each half-plane ``cons_normal . u >= cons_bound``."""
+    cons_normal: NDArray[np.float64]
+    cons_bound: NDArray[np.float64]
 
 
 @dataclass(frozen=True, slots=True)
@@ -126,15 +157,15 @@ class CaptureLaw:
 
     speed_limit_mps: float | None = None
     """Cruise speed cap; None = no own cap (the platform's speed limit saturates, direction kept)."""
-    gain_per_s: float = 1.0
+    gain_per_s: float = 3.0
     """Proportional gain of the nominal velocity (speed = gain x distance to the lane target, capped)."""
-    alpha_per_s: float = 2.0
+    alpha_per_s: float = 5.0
     """Rate of the safety constraints; the exact in-step guarantee needs ``alpha_per_s * dt <= 1``."""
     dock_speed_mps: float = 0.02
     """Approach speed allowed at contact (finite-time contact; also the nominal's speed floor)."""
     spacing_tolerance_m: float | None = None
     """Clearance kept: every pair stays >= ``dmin - spacing_tolerance_m`` apart; None = 0.2 ``dmin``."""
-    landing_margin: float = 0.02
+    landing_margin: float = 0.0
     """Extra landing spacing as a fraction of ``dmin`` (attached robots end >= (1 + this) dmin apart)."""
     lane_factor: float = 1.25
     """Lane clearance above the hull, in units of ``dmin + 2 rho``."""
@@ -142,6 +173,12 @@ class CaptureLaw:
     """A free robot below this fraction of the lane height is committed to its landing point and blocks it."""
     passes: int = 3
     """Projection passes of the safety filter before the exact scale-back."""
+    ccw_when_unverified: bool = True
+    """Blocked and no free end verified: go counter-clockwise (True) or to the nearer end seen (False)."""
+    verify_slack: float = 0.25
+    """Clearance of a potential blocker assumed when verifying a free point, as a fraction of the claim height."""
+    ascent_height: float | None = None
+    """Grasp ascent only below this clearance (in lane heights); None = everywhere (far robots aim at vertices)."""
     name: str = "capture"
 
     def __post_init__(self) -> None:
@@ -171,20 +208,18 @@ class CaptureLaw:
         lane = self.lane_factor * pitch
         return c_safe, landing, lane, self.claim_fraction * lane
 
-    def velocities(
+    def plan(
         self,
         positions: NDArray[np.float64],
         attached: NDArray[np.bool_],
         hull: Hull,
         params: FieldParams,
         groups: NDArray[np.int64] | None = None,
-    ) -> NDArray[np.float64]:
+    ) -> Plan:
+        """Every robot's landing decision and nominal velocity (before the safety filter); see :class:`Plan`."""
         p = np.asarray(positions, dtype=float).reshape(-1, 2)
         att = np.asarray(attached, dtype=bool).reshape(-1)
         n = len(p)
-        out = np.zeros((n, 2))
-        if n == 0:
-            return out
         rho = params.robot_radius
         c_safe, landing, lane, claim = self.spacing(params)
         perimeter = hull.perimeter
@@ -225,7 +260,7 @@ class CaptureLaw:
             cover = (lo < x_right[bm]) & (x_right[bm] < hi)
             if not cover.any():
                 break
-            _scatter_max(x_right, bm[cover], hi[cover])
+            np.maximum.at(x_right, bm[cover], hi[cover])
         for _ in range(len(bm) + 1):
             cover = (lo < x_left[bm]) & (x_left[bm] < hi)
             if not cover.any():
@@ -246,13 +281,19 @@ class CaptureLaw:
         to_vertex = np.where(sigma > 0, hull.edge_lengths[edge] - offset, offset)
         to_block = np.where(sigma > 0, next_right, -next_left)
         ascent = sigma * np.minimum(to_vertex, to_block)
-        # blocked: nearest free end I can verify, else counter-clockwise
-        window = params.neighbour_range - landing - rho - claim - sd
-        ok_r = x_right <= window
-        ok_l = -x_left <= window
+        if self.ascent_height is not None:  # far away: straight in; the ascent starts near the lane
+            ascent = np.where(e > self.ascent_height * lane, 0.0, ascent)
+        # blocked: nearest free end I can verify, else counter-clockwise. Verified: every robot that could
+        # block that point is within my range. Its projection lies in the blocked arc around the point, its
+        # centre within rho + (claim height x verify_slack) of it; the farthest such centre is at the far
+        # end of that arc (triangle inequality, exact for the worst direction).
+        reach = params.neighbour_range - rho - self.verify_slack * claim
+        ok_r = self._sees(hull, p, s + x_right, +1, landing, reach)
+        ok_l = self._sees(hull, p, s + x_left, -1, landing, reach)
         go_r = ok_r & (~ok_l | (x_right <= -x_left))
-        escape = np.where(go_r, x_right, np.where(ok_l, x_left, np.inf))
-        delta = np.where(free_here, np.where(sigma == 0.0, 0.0, ascent), escape)
+        unseen = np.inf if self.ccw_when_unverified else np.where(x_right <= -x_left, x_right, x_left)
+        escape = np.where(go_r, x_right, np.where(ok_l, x_left, unseen))
+        delta = np.where(free_here, ascent, escape)
         delta = np.nan_to_num(delta, posinf=_BIG, neginf=-_BIG)
 
         # nominal: towards the lane target, descending in a funnel near the landing point
@@ -265,23 +306,55 @@ class CaptureLaw:
             speed = np.minimum(speed, self.speed_limit_mps)
         with np.errstate(invalid="ignore", divide="ignore"):
             u = np.where((wn > 0.0)[:, None], w * (speed / wn)[:, None], 0.0)
+        u[att] = 0.0
 
-        # ---- 1. safety filter: half-planes a . u >= b (b <= 0 in every safe state)
+        # ---- 1. the safety filter's half-planes a . u >= b (b <= 0 in every safe state)
         weight = np.where(att[ot], 1.0, 0.5)
         pb = -self.alpha_per_s * weight * (clear - c_safe)
         rn = np.hypot(p[:, 0], p[:, 1])
         with np.errstate(invalid="ignore", divide="ignore"):
             inward = np.where((rn > 0.0)[:, None], -p / rn[:, None], 0.0)
         free = np.flatnonzero(~att)
-        cons_i = np.concatenate((me, free, free))
-        cons_a = np.concatenate((np.column_stack((nx, ny)), normal[free], inward[free]))
-        cons_b = np.concatenate((pb, -(self.alpha_per_s * np.maximum(e[free], 0.0) + self.dock_speed_mps),
-                                 -self.alpha_per_s * np.maximum(params.workspace_radius - rn[free] - rho, 0.0)))
-        u = self._filter(u, cons_i, cons_a, cons_b, n)
+        return Plan(
+            s=s, clearance=e, free_here=free_here, x_right=x_right, x_left=x_left, verified_right=ok_r,
+            verified_left=ok_l, delta=delta, nominal=u,
+            cons_robot=np.concatenate((me, free, free)),
+            cons_normal=np.concatenate((np.column_stack((nx, ny)), normal[free], inward[free])),
+            cons_bound=np.concatenate((
+                pb,
+                -(self.alpha_per_s * np.maximum(e[free], 0.0) + self.dock_speed_mps),
+                -self.alpha_per_s * np.maximum(params.workspace_radius - rn[free] - rho, 0.0),
+            )),
+        )
+
+    def velocities(
+        self,
+        positions: NDArray[np.float64],
+        attached: NDArray[np.bool_],
+        hull: Hull,
+        params: FieldParams,
+        groups: NDArray[np.int64] | None = None,
+    ) -> NDArray[np.float64]:
+        """(M, 2) velocities [m/s]: the nominal of :meth:`plan` through the safety filter; attached robots get 0."""
+        p = np.asarray(positions, dtype=float).reshape(-1, 2)
+        if len(p) == 0:
+            return np.zeros((0, 2))
+        att = np.asarray(attached, dtype=bool).reshape(-1)
+        plan = self.plan(p, att, hull, params, groups)
+        u = self._filter(plan.nominal, plan.cons_robot, plan.cons_normal, plan.cons_bound, len(p))
         if self.speed_limit_mps is not None:
             u = saturate(u, self.speed_limit_mps)
-        out[~att] = u[~att]
-        return out
+        u[att] = 0.0
+        return u
+
+    @staticmethod
+    def _sees(hull: Hull, p: NDArray[np.float64], s_point: NDArray[np.float64], direction: int,
+              landing: float, reach: float) -> NDArray[np.bool_]:
+        """True where every potential blocker of the boundary point at ``s_point`` is within ``reach`` of ``p``."""
+        point, edge, offset = boundary_at(hull, s_point)
+        ahead, behind = blocked_half_widths(hull, edge, offset, point, landing)
+        far, _, _ = boundary_at(hull, s_point + (ahead if direction > 0 else -behind))
+        return np.hypot(p[:, 0] - far[:, 0], p[:, 1] - far[:, 1]) <= reach
 
     def _filter(self, u: NDArray[np.float64], ci: NDArray[np.int64], ca: NDArray[np.float64],
                 cb: NDArray[np.float64], n: int) -> NDArray[np.float64]:

@@ -234,3 +234,6 @@ def make_law(name: str, **options: Any) -> ControlLaw:
     except KeyError:
         raise ValueError(f"law: unknown law {name!r} (known: {', '.join(sorted(LAWS))})") from None
     return factory(**options)
+
+
+import tugswarm.core.law_capture  # noqa: E402,F401  (registers "capture"; it imports this module's helpers)
