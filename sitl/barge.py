@@ -47,7 +47,7 @@ import numpy as np
 from sitl.dynamics import RHO_WATER, TugModelParams, mass_matrices
 from tugswarm.core.geometry import Hull
 
-__all__ = ["BargeParams", "Composite", "hoerner_cd", "transform_rows"]
+__all__ = ["BargeParams", "BargeState", "Composite", "hoerner_cd", "transform_rows"]
 
 # Hoerner's 2-D cross-flow drag coefficient against B/2T, as digitised in PVS gnc.Hoerner.
 _HOERNER_X = (0.0109, 0.1766, 0.3530, 0.4519, 0.4728, 0.4929, 0.4933, 0.5585, 0.6464, 0.8336,
@@ -158,6 +158,16 @@ class BargeParams:
         """``(M_RB, M_A)`` of the barge alone about its centre of mass (3x3, diagonal)."""
         return (np.diag([self.mass_kg, self.mass_kg, self.inertia_z_kgm2]),
                 np.diag([self.added_mass_surge_kg, self.added_mass_sway_kg, self.added_inertia_yaw_kgm2]))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class BargeState:
+    """Ground truth of the barge."""
+
+    position_m: np.ndarray
+    yaw_rad: float
+    body_velocity: np.ndarray
+    velocity_world_mps: np.ndarray
 
 
 def transform_rows(poses: np.ndarray) -> np.ndarray:

@@ -50,8 +50,10 @@ __all__ = [
     "BargeContacts",
     "barge_contacts",
     "disc_pairs",
+    "PairList",
     "inverse_effective_mass",
     "point_velocity",
+    "normal_speed",
     "pair_response",
     "barge_response",
 ]
@@ -123,15 +125,16 @@ class BargeContacts:
                              self.bow_point[mask], self.bow_normal[mask])
 
 
-def _rot(points: np.ndarray, c: np.ndarray | float, s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
-    return c * points[..., 0] - s * points[..., 1], s * points[..., 0] + c * points[..., 1]
-
-
 def barge_contacts(
     tug_xy: np.ndarray, tug_yaw: np.ndarray, outline: np.ndarray, semi_axes: tuple[float, float],
-    hull, barge_xy: np.ndarray, barge_yaw: float,
+    hull, barge_xy: np.ndarray, barge_yaw: float, near_m: float = 0.0,
 ) -> BargeContacts:
     """Deepest tug-outline / hull overlap for ``k`` tugs (arrays of length k) and their bows.
+
+    Penetration of outline vertices uses the convex polygon's half-planes (``max_k (p - a_k) . n_k`` is the
+    exact signed distance of an inside point). The bow's distance is exact (``Hull.closest_boundary_points``)
+    wherever it is within ``near_m`` of the hull; farther out it is the half-plane lower bound, which is
+    enough to say "not within ``near_m``".
 
     Args:
         tug_xy: (k, 2) tug body origins (world).
@@ -140,52 +143,55 @@ def barge_contacts(
         semi_axes: ``(a, b)`` of the tug ellipse (half length, half beam).
         hull: the barge ``Hull`` (body frame).
         barge_xy, barge_yaw: barge pose (world).
+        near_m: bow distance below which the exact distance and normal are computed.
     """
-    k, p = len(tug_xy), len(outline)
-    cb, sb = math.cos(barge_yaw), math.sin(barge_yaw)
-    rel_yaw = tug_yaw - barge_yaw
-    cr, sr = np.cos(rel_yaw)[:, None], np.sin(rel_yaw)[:, None]
-    d = tug_xy - barge_xy
-    cx, cy = cb * d[:, 0] + sb * d[:, 1], cb * d[:, 1] - sb * d[:, 0]  # tug origins in the barge frame
-    ox, oy = _rot(outline[None, :, :], cr, sr)
-    pts = np.stack((ox + cx[:, None], oy + cy[:, None]), axis=-1).reshape(-1, 2)
-    proj = hull.closest_boundary_points(pts)
-    sd = proj.signed_distance.reshape(k, p)
-    nrm = proj.normal.reshape(k, p, 2)
-    worst = np.argmin(sd, axis=1)
+    k = len(tug_xy)
     rows = np.arange(k)
+    cb, sb = math.cos(barge_yaw), math.sin(barge_yaw)
+    rot = np.array([[cb, -sb], [sb, cb]])  # world -> barge: p_b = p_w @ rot; back: p_b @ rot.T
+    centre = (tug_xy - barge_xy) @ rot
+    rel = tug_yaw - barge_yaw
+    cr, sr = np.cos(rel)[:, None], np.sin(rel)[:, None]
+    ox = cr * outline[:, 0] - sr * outline[:, 1] + centre[:, 0:1]  # (k, P) outline in the barge frame
+    oy = sr * outline[:, 0] + cr * outline[:, 1] + centre[:, 1:2]
+    nrm = hull.normals
+    off = (hull.vertices * nrm).sum(axis=1)
+    plane = ox[..., None] * nrm[:, 0] + oy[..., None] * nrm[:, 1] - off  # (k, P, K)
+    sd = plane.max(axis=2)  # exact inside, a lower bound outside
+    worst = sd.argmin(axis=1)
     depth = -sd[rows, worst]
-    point_b = pts.reshape(k, p, 2)[rows, worst]
-    normal_b = nrm[rows, worst]
+    point_b = np.stack((ox[rows, worst], oy[rows, worst]), axis=1)
+    normal_b = nrm[plane[rows, worst].argmax(axis=1)]
     # hull vertices inside the tug ellipse (a hull corner poking into a tug's side)
     a, b = semi_axes
     v = hull.vertices
-    vx, vy = v[None, :, 0] - cx[:, None], v[None, :, 1] - cy[:, None]
-    qx, qy = cr * vx + sr * vy, cr * vy - sr * vx  # in the tug frame
-    s = np.sqrt((qx / a) ** 2 + (qy / b) ** 2)
-    vdepth = np.where(s < 1.0, np.sqrt(qx * qx + qy * qy) * (1.0 / np.maximum(s, 1e-9) - 1.0), -np.inf)
-    vbest = np.argmax(vdepth, axis=1)
-    vd = vdepth[rows, vbest]
-    use_v = vd > depth
-    if use_v.any():
+    vx, vy = v[:, 0] - centre[:, 0:1], v[:, 1] - centre[:, 1:2]
+    qx, qy = cr * vx + sr * vy, cr * vy - sr * vx  # (k, K) in the tug frame
+    s2 = (qx / a) ** 2 + (qy / b) ** 2
+    if (s2 < 1.0).any():
+        sq = np.sqrt(np.maximum(s2, 1e-18))
+        vdepth = np.where(s2 < 1.0, np.sqrt(qx * qx + qy * qy) * (1.0 / sq - 1.0), -np.inf)
+        vbest = vdepth.argmax(axis=1)
+        vd = vdepth[rows, vbest]
+        use_v = vd > depth
         ex, ey = qx[rows, vbest] / (a * a), qy[rows, vbest] / (b * b)  # ellipse normal towards the vertex
         en = np.hypot(ex, ey)
         nx_t, ny_t = -ex / en, -ey / en  # push the tug away from the vertex: out of the barge
-        nx, ny = cr[:, 0] * nx_t - sr[:, 0] * ny_t, sr[:, 0] * nx_t + cr[:, 0] * ny_t
+        nv = np.stack((cr[:, 0] * nx_t - sr[:, 0] * ny_t, sr[:, 0] * nx_t + cr[:, 0] * ny_t), axis=1)
         depth = np.where(use_v, vd, depth)
         point_b = np.where(use_v[:, None], v[vbest], point_b)
-        normal_b = np.where(use_v[:, None], _cols(nx, ny), normal_b)
-    wx, wy = _rot(point_b, cb, sb)
-    nwx, nwy = _rot(normal_b, cb, sb)
-    bx, by = _rot(pts.reshape(k, p, 2)[:, 0], cb, sb)
-    bnx, bny = _rot(nrm[:, 0], cb, sb)
+        normal_b = np.where(use_v[:, None], nv, normal_b)
+    bow_b = np.stack((ox[:, 0], oy[:, 0]), axis=1)
+    bow_sd = sd[:, 0].copy()
+    bow_n = nrm[plane[:, 0].argmax(axis=1)]
+    close = bow_sd <= near_m
+    if close.any():
+        proj = hull.closest_boundary_points(bow_b[close])
+        bow_sd[close] = proj.signed_distance
+        bow_n[close] = proj.normal
     return BargeContacts(
-        depth=depth,
-        point=_cols(wx + barge_xy[0], wy + barge_xy[1]),
-        normal=_cols(nwx, nwy),
-        bow_distance=sd[:, 0],
-        bow_point=_cols(bx + barge_xy[0], by + barge_xy[1]),
-        bow_normal=_cols(bnx, bny),
+        depth=depth, point=point_b @ rot.T + barge_xy, normal=normal_b @ rot.T,
+        bow_distance=bow_sd, bow_point=bow_b @ rot.T + barge_xy, bow_normal=bow_n @ rot.T,
     )
 
 
@@ -216,11 +222,36 @@ def disc_pairs(xy: np.ndarray, reach_m: float) -> tuple[np.ndarray, np.ndarray, 
     return i, j, np.hypot(diff[:, 0], diff[:, 1])
 
 
-def _cols(*cols: np.ndarray) -> np.ndarray:
-    out = np.empty((len(cols[0]), len(cols)))
-    for k, c in enumerate(cols):
-        out[:, k] = c
-    return out
+class PairList:
+    """Verlet list of tug pairs: all pairs within ``reach + margin`` are cached and re-listed only once the
+    fastest tug could have covered half the margin, so most steps test a handful of pairs, not N^2/2.
+
+    Args:
+        reach_m: the distance queried each step.
+        margin_m: the list's skin (0.3 m: re-listed about every 0.1 s at a tug's full speed).
+    """
+
+    __slots__ = ("reach", "margin", "_i", "_j", "_travel")
+
+    def __init__(self, reach_m: float, margin_m: float = 0.3) -> None:
+        self.reach, self.margin = reach_m, margin_m
+        self._i = self._j = None
+        self._travel = math.inf
+
+    def pairs(self, s: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pairs ``(i, j)``, i < j, closer than ``reach_m``, with distances, for the state ``s`` (6, N) after a
+        step of ``dt`` (its velocity rows bound how far anyone moved)."""
+        if s.shape[1]:
+            self._travel += dt * math.sqrt(float((s[3] * s[3] + s[4] * s[4]).max()))
+        if 2.0 * self._travel >= self.margin:
+            self._i, self._j, _ = disc_pairs(s[:2].T, self.reach + self.margin)
+            self._travel = 0.0
+        vi, vj = self._i, self._j
+        if not len(vi):
+            return vi, vj, np.zeros(0)
+        d = np.hypot(s[0, vj] - s[0, vi], s[1, vj] - s[1, vi])
+        close = d < self.reach
+        return vi[close], vj[close], d[close]
 
 
 def point_velocity(v_xy: np.ndarray, yaw_rate: np.ndarray | float, lever: np.ndarray) -> np.ndarray:
@@ -232,6 +263,15 @@ def point_velocity(v_xy: np.ndarray, yaw_rate: np.ndarray | float, lever: np.nda
     out *= np.asarray(yaw_rate)[..., None] if np.ndim(yaw_rate) else yaw_rate
     out += v_xy
     return out
+
+
+def normal_speed(point: np.ndarray, normal: np.ndarray, xy: np.ndarray, v_world: np.ndarray, yaw_rate: np.ndarray,
+                 barge_xy: np.ndarray, barge_v: np.ndarray, barge_r: float) -> np.ndarray:
+    """(k,) speed of tug points ``point`` (k, 2) relative to the barge's surface there, along ``normal``
+    (out of the barge): negative when approaching."""
+    vt = point_velocity(v_world, yaw_rate, point - xy)
+    vb = point_velocity(barge_v, barge_r, point - barge_xy)
+    return ((vt - vb) * normal).sum(axis=1)
 
 
 def inverse_effective_mass(
@@ -324,9 +364,7 @@ def barge_response(
     """
     dxy = c.depth[:, None] * c.normal
     lever_t, lever_b = c.point - xy, c.point - barge_xy
-    vt = point_velocity(v_world, yaw_rate, lever_t)
-    vb = point_velocity(barge_v, barge_r, lever_b)
-    vn = ((vt - vb) * c.normal).sum(axis=1)
+    vn = normal_speed(c.point, c.normal, xy, v_world, yaw_rate, barge_xy, barge_v, barge_r)
     hit = vn < 0.0
     dnu, dnu_b = np.zeros((len(xy), 3)), np.zeros(3)
     if hit.any():

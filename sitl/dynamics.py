@@ -67,6 +67,7 @@ import numpy as np
 
 __all__ = [
     "TugModelParams",
+    "TugState",
     "derived_numbers",
     "thruster_update",
     "propeller_wrench",
@@ -209,6 +210,20 @@ class TugModelParams:
         return cls(**_otter_scaled(float(length_m), surge_quadratic_share, thrust_scale))
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class TugState:
+    """Ground truth of all tugs (copies; row i = tug i)."""
+
+    position_m: np.ndarray
+    yaw_rad: np.ndarray
+    body_velocity: np.ndarray
+    """(N, 3) ``[u, v, r]``."""
+    velocity_world_mps: np.ndarray
+    attached: np.ndarray
+    thrust_n: np.ndarray
+    """(N, 2) left/right propeller thrust now (after lag; negative astern)."""
+
+
 def mass_matrices(p: TugModelParams) -> tuple[np.ndarray, np.ndarray]:
     """``(M_RB, M_A)`` about the body origin (3x3 each): CG offset gives the M23 = m x_g coupling."""
     m, xg = p.mass_kg, p.x_g_m
@@ -252,8 +267,7 @@ def thruster_update(state: np.ndarray, command: np.ndarray, dt: float, p: TugMod
     Exact discretisation of ``a_dot = (c - a) / T_n`` for a command held over the step (stable at any dt).
     """
     alpha = 1.0 - math.exp(-dt / p.thruster_time_constant_s)
-    c = np.clip(command, -1.0, 1.0)
-    return state + alpha * (c - state)
+    return state + alpha * (np.asarray(command).clip(-1.0, 1.0) - state)
 
 
 def propeller_wrench(state: np.ndarray, p: TugModelParams) -> tuple[np.ndarray, np.ndarray]:

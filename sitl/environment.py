@@ -29,7 +29,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-__all__ = ["EnvironmentParams", "Environment", "wind_wrench", "RHO_AIR"]
+__all__ = ["EnvironmentParams", "Environment", "wind_wrench", "vessel_wind", "RHO_AIR"]
 
 RHO_AIR = 1.224  # kg/m^3, MSS wind examples
 
@@ -151,3 +151,11 @@ def wind_wrench(
     return (q * cx * area_frontal_m2 * speed * wx,
             q * cy * area_lateral_m2 * speed * wy,
             2.0 * q * cn * area_lateral_m2 * length_m * wx * wy)
+
+
+def vessel_wind(wind_mps: np.ndarray, psi, u, v, vessel) -> np.ndarray:
+    """:func:`wind_wrench` as one array (3,) or (3, N), with the areas and coefficients of ``vessel``
+    (anything with ``windage_frontal_m2, windage_lateral_m2, length_m, wind_cx, wind_cy, wind_cn``:
+    ``TugModelParams`` and ``BargeParams`` both do)."""
+    return np.array(wind_wrench(wind_mps, psi, u, v, vessel.windage_frontal_m2, vessel.windage_lateral_m2,
+                                vessel.length_m, vessel.wind_cx, vessel.wind_cy, vessel.wind_cn))

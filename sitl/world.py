@@ -49,18 +49,18 @@ from typing import Any
 import numpy as np
 
 from sitl import contact as ct
-from sitl.barge import BargeParams, Composite
+from sitl.barge import BargeParams, BargeState, Composite
 from sitl.contact import ContactParams, Incident
 from sitl.dynamics import (
-    TugModelParams, mass_matrices, propeller_wrench, rk4_tugs, semi_implicit_tugs, thruster_update, tug_outline,
+    TugModelParams, TugState, mass_matrices, propeller_wrench, rk4_tugs, semi_implicit_tugs, thruster_update,
+    tug_outline,
 )
-from sitl.environment import Environment, EnvironmentParams, wind_wrench
+from sitl.environment import Environment, EnvironmentParams, vessel_wind
 from sitl.sensors import BARGE, CompassBank, CompassParams, GpsBank, GpsParams
 
 __all__ = ["WorldSpec", "World", "TugState", "BargeState", "TruthRecord"]
 
 _INTEGRATORS = {"rk4": rk4_tugs, "semi_implicit": semi_implicit_tugs}
-_VERLET_MARGIN_M = 0.3  # skin of the tug-pair list: re-listed every ~0.1 s at full speed
 
 
 def _wrap(a: np.ndarray | float) -> np.ndarray | float:
@@ -86,8 +86,8 @@ class WorldSpec:
     seed: int = 0
     physics_hz: float = 100.0
     integrator: str = "rk4"
-    """Tug integrator: ``"rk4"`` (classical RK4) or ``"semi_implicit"`` (symplectic Euler, 1/4 the cost).
-    The barge composite always uses RK4 (one body: cheap)."""
+    """``"rk4"`` (classical RK4) or ``"semi_implicit"`` (symplectic Euler, about half the step cost at
+    small N); used for the tugs and the barge composite alike."""
 
     def __post_init__(self) -> None:
         poses = np.asarray(self.tug_start_poses, dtype=float).reshape(-1, 3) if len(self.tug_start_poses) else np.zeros((0, 3))
@@ -104,30 +104,6 @@ class WorldSpec:
             raise ValueError(f"physics_hz: must be in 10..1000, got {self.physics_hz}")
         if self.integrator not in _INTEGRATORS:
             raise ValueError(f"integrator: must be one of {sorted(_INTEGRATORS)}, got {self.integrator!r}")
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class TugState:
-    """Ground truth of all tugs (copies; row i = tug i)."""
-
-    position_m: np.ndarray
-    yaw_rad: np.ndarray
-    body_velocity: np.ndarray
-    """(N, 3) ``[u, v, r]``."""
-    velocity_world_mps: np.ndarray
-    attached: np.ndarray
-    thrust_n: np.ndarray
-    """(N, 2) left/right propeller thrust now (after lag; negative astern)."""
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class BargeState:
-    """Ground truth of the barge."""
-
-    position_m: np.ndarray
-    yaw_rad: float
-    body_velocity: np.ndarray
-    velocity_world_mps: np.ndarray
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -191,8 +167,7 @@ class World:
         self._rearm_t = np.full(n, np.inf)  # time re-arm after an impact; inf = only by distance
         self._outside = np.zeros(n, dtype=bool)
         self._pairs: set[tuple[int, int]] = set()
-        self._verlet: tuple[np.ndarray, np.ndarray] | None = None
-        self._travel = 0.0
+        self._pairlist = ct.PairList(2.0 * spec.contact.tug_collision_radius_m + spec.contact.contact_slop_m)
         self._incidents: list[Incident] = []
         ss = np.random.SeedSequence(int(spec.seed))
         r_env, r_gps, r_cmp, r_bgps, r_bcmp = (np.random.Generator(np.random.PCG64(s)) for s in ss.spawn(5))
@@ -254,18 +229,12 @@ class World:
         tau[1] = 0.0
         windy = bool(env.wind_mps[0] or env.wind_mps[1])
         if windy:
-            wx, wy, wn = wind_wrench(env.wind_mps, self._s[2], self._s[3], self._s[4], p.windage_frontal_m2,
-                                     p.windage_lateral_m2, p.length_m, p.wind_cx, p.wind_cy, p.wind_cn)
-            tau[0] += wx
-            tau[1] += wy
-            tau[2] += wn
+            tau += vessel_wind(env.wind_mps, self._s[2], self._s[3], self._s[4], p)
         if self.n_tugs:
             self._s = self._integrate(self._s, tau, env.current_mps, dt, p)
         tau_b = self._comp.map_wrenches(tau[:, self._att_idx].T)
         if windy:
-            b = self.spec.barge
-            tau_b += np.array(wind_wrench(env.wind_mps, self._b[2], self._b[3], self._b[4], b.windage_frontal_m2,
-                                          b.windage_lateral_m2, b.length_m, b.wind_cx, b.wind_cy, b.wind_cn))
+            tau_b += vessel_wind(env.wind_mps, self._b[2], self._b[3], self._b[4], self.spec.barge)
         self._b = self._comp.step(self._b, tau_b, env.current_mps, dt, self.spec.integrator)
         self._follow()
         self.step_count += 1
@@ -287,14 +256,10 @@ class World:
 
     # ------------------------------------------------------------------ outputs
     def tug_state(self) -> TugState:
-        s = self._s
-        c, sn = np.cos(s[2]), np.sin(s[2])
-        thrust = np.where(self._prop >= 0.0, self._tp.thrust_forward_max_n, self._tp.thrust_astern_max_n) * self._prop
-        return TugState(
-            position_m=s[:2].T.copy(), yaw_rad=_wrap(s[2]), body_velocity=s[3:].T.copy(),
-            velocity_world_mps=self._v_world(),
-            attached=self._att.copy(), thrust_n=thrust,
-        )
+        s, p = self._s, self._tp
+        thrust = np.where(self._prop >= 0.0, p.thrust_forward_max_n, p.thrust_astern_max_n) * self._prop
+        return TugState(position_m=s[:2].T.copy(), yaw_rad=_wrap(s[2]), body_velocity=s[3:].T.copy(),
+                        velocity_world_mps=self._v_world(), attached=self._att.copy(), thrust_n=thrust)
 
     def barge_state(self) -> BargeState:
         b = self._b
@@ -379,7 +344,7 @@ class World:
             return
         s, b, att = self._s, self._b, self._att
         rho = cp.tug_collision_radius_m
-        i, j, d = self._candidate_pairs(2.0 * rho + cp.contact_slop_m)
+        i, j, d = self._pairlist.pairs(s, self.dt)
         if len(i) or self._pairs:
             over = d < 2.0 * rho
             for a, c, depth in zip(i[over].tolist(), j[over].tolist(), (2.0 * rho - d[over]).tolist()):
@@ -397,23 +362,11 @@ class World:
             self._follow()
         dist = self._barge_contacts(cp, t)  # centre distances before the hull push-out: fine for the workspace
         out = dist > cp.workspace_radius_m
-        for k in np.flatnonzero(out & ~self._outside).tolist():
-            self._incidents.append(Incident(t, "workspace_exit", (k,), float(dist[k] - cp.workspace_radius_m)))
+        new = out & ~self._outside
+        if new.any():
+            for k in np.flatnonzero(new).tolist():
+                self._incidents.append(Incident(t, "workspace_exit", (k,), float(dist[k] - cp.workspace_radius_m)))
         self._outside = out
-
-    def _candidate_pairs(self, reach: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Tug pairs closer than ``reach``, via a Verlet list: all pairs within ``reach + margin`` are
-        cached and re-listed only once the fastest tug could have covered half the margin."""
-        s = self._s
-        self._travel += self.dt * float(np.sqrt(np.max(s[3] * s[3] + s[4] * s[4])))
-        if 2.0 * self._travel >= _VERLET_MARGIN_M or self._verlet is None:
-            vi, vj, _ = ct.disc_pairs(s[:2].T, reach + _VERLET_MARGIN_M)
-            self._verlet = (vi, vj)
-            self._travel = 0.0
-        vi, vj = self._verlet
-        d = np.hypot(s[0, vj] - s[0, vi], s[1, vj] - s[1, vi])
-        close = d < reach
-        return vi[close], vj[close], d[close]
 
     def _v_world(self) -> np.ndarray:
         s = self._s
@@ -433,16 +386,14 @@ class World:
         if not free_near.any():
             return dist
         near = np.flatnonzero(free_near)
-        con = ct.barge_contacts(s[:2, near].T, s[2, near], self._outline, self._axes, self._hull, b[:2], float(b[2]))
+        con = ct.barge_contacts(s[:2, near].T, s[2, near], self._outline, self._axes, self._hull, b[:2], float(b[2]),
+                                cp.capture_tolerance_m)
         clear = con.bow_distance > cp.rearm_distance_m
         armed[near[clear]] = True
         cb, sb = math.cos(b[2]), math.sin(b[2])
         bv = np.array([cb * b[3] - sb * b[4], sb * b[3] + cb * b[4]])
-        vw = self._v_world()[near]
-        xy = s[:2, near].T
-        vt = ct.point_velocity(vw, s[5, near], con.bow_point - xy)
-        vb = ct.point_velocity(bv, float(b[5]), con.bow_point - b[:2])
-        vn_bow = np.einsum("ki,ki->k", vt - vb, con.bow_normal)
+        vw, xy = self._v_world()[near], s[:2, near].T
+        vn_bow = ct.normal_speed(con.bow_point, con.bow_normal, xy, vw, s[5, near], b[:2], bv, float(b[5]))
         cap = armed[near] & (con.bow_distance <= cp.capture_tolerance_m) & (np.abs(vn_bow) <= cp.capture_speed_mps)
         res = ~cap & (con.depth > 0.0)
         if res.any():

@@ -27,7 +27,7 @@ def test_bow_distance_equals_the_hull_signed_distance_in_any_barge_pose():
     xy = rng.uniform(-2.0, 2.0, (40, 2))
     yaw = rng.uniform(-math.pi, math.pi, 40)
     barge_xy, barge_yaw = np.array([0.4, -0.3]), 0.7
-    c = barge_contacts(xy, yaw, OUTLINE, AXES, HULL, barge_xy, barge_yaw)
+    c = barge_contacts(xy, yaw, OUTLINE, AXES, HULL, barge_xy, barge_yaw, near_m=10.0)
     bow_world = xy + (TUG.length_m / 2) * np.column_stack((np.cos(yaw), np.sin(yaw)))
     np.testing.assert_allclose(c.bow_point, bow_world, atol=1e-12)
     cb, sb = math.cos(barge_yaw), math.sin(barge_yaw)
@@ -35,6 +35,16 @@ def test_bow_distance_equals_the_hull_signed_distance_in_any_barge_pose():
     in_barge = np.column_stack((cb * d[:, 0] + sb * d[:, 1], -sb * d[:, 0] + cb * d[:, 1]))
     np.testing.assert_allclose(c.bow_distance, HULL.signed_distance(in_barge), atol=1e-12)
     np.testing.assert_allclose(np.hypot(c.normal[:, 0], c.normal[:, 1]), 1.0, atol=1e-12)
+    np.testing.assert_allclose(c.bow_normal, HULL.outward_normal(in_barge) @ np.array([[cb, sb], [-sb, cb]]),
+                               atol=1e-12)
+    # with the exact query limited to the capture range: exact inside it, a lower bound beyond
+    lim = barge_contacts(xy, yaw, OUTLINE, AXES, HULL, barge_xy, barge_yaw, near_m=0.01)
+    exact = c.bow_distance
+    near = exact <= 0.01
+    np.testing.assert_allclose(lim.bow_distance[near], exact[near], atol=1e-12)
+    assert np.all(lim.bow_distance[~near] <= exact[~near] + 1e-12)
+    assert np.all(lim.bow_distance[~near] > 0.01)
+    assert near.any() and (~near).any()
 
 
 def test_outline_penetration_depth_and_normal():
