@@ -365,3 +365,41 @@ def test_batch_rejects_bad_positions() -> None:
         potential_batch([[0.0, math.nan]], HULLS[0], params)
     phi, grad = potential_batch(np.zeros((0, 2)), HULLS[0], params)
     assert phi.shape == (0,) and grad.shape == (0, 2)
+
+
+def test_one_robot_rejects_non_finite_input() -> None:
+    params = FieldParams(1.0, 0.25, 10.0, 2.0, 0.1, 6.0)
+    with pytest.raises(ValueError, match="position/neighbours"):
+        potential([math.nan, 0.0], np.zeros((0, 2)), HULLS[0], params)
+    with pytest.raises(ValueError, match="position/neighbours"):
+        potential([2.0, 1.0], [[2.1, math.nan]], HULLS[0], params)
+    phi, grad = potential((2.0, 1.0), [(2.1, 1.0)], HULLS[0], params)  # sequences work too
+    assert np.isfinite(phi) and grad.shape == (2,)
+
+
+@pytest.mark.parametrize("rho", [0.05, 0.3])
+def test_robot_radius_turns_every_distance_into_a_clearance(rho: float) -> None:
+    """Disc tugs of radius rho behave like point robots with distances shortened by the gaps:
+    2 rho between robots (b and c_ij), rho to the wall and rho to the barge."""
+    hull = HULLS[1]
+    disc = FieldParams(1.0, 0.25, 10.0, 2.0, 0.1, 6.0, robot_radius=rho)
+    point = FieldParams(1.0, 0.25, 10.0, 2.0, 0.1, 6.0 - rho)  # wall clearance R - |r| - rho
+    rng = np.random.default_rng(int(rho * 100))
+    for _ in range(200):
+        x = rng.uniform(-4.0, 4.0, size=2)
+        u = rng.normal(size=(3, 2))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        gaps = rng.uniform(0.01, 1.2, size=3)
+        b_disc, g_disc = beta(x, x + (gaps + 2 * rho)[:, None] * u, disc)
+        b_point, g_point = beta(x, x + gaps[:, None] * u, point)
+        assert b_disc == pytest.approx(b_point, rel=1e-12, abs=1e-300)
+        np.testing.assert_allclose(g_disc, g_point, rtol=1e-9, atol=1e-12)
+    # the barge: the d^2 term is (sd - rho)^2, zero when the disc touches the top edge y = 0.75
+    x = np.array([0.0, 0.75 + rho])
+    assert hull.signed_distance(x) == pytest.approx(rho)
+    phi, grad = potential(x, np.zeros((0, 2)), hull, disc)
+    g = (hull.r_max - 0.75) ** 2  # rbar = (0, 0.75); beta = 1 (wall and robots far)
+    assert phi == pytest.approx(g * math.exp(-1.0), rel=1e-12)
+    assert abs(grad[1]) < 1e-12  # no normal pull at contact; only g's tangential slide
+    inside = potential(x - [0.0, 0.1], np.zeros((0, 2)), hull, disc)[1]
+    assert inside[1] < 0.0  # disc overlapping the barge: -grad pushes it out (+y)

@@ -12,7 +12,11 @@ For robot ``i`` at ``r`` (barge body frame) with neighbours ``r_j``:
   grad beta_i)`` with ``grad beta_i = sum_j b'(d_j) (prod_{k != j} b(d_k)) grad d_j``.
 
 With ``robot_radius = 0`` the arithmetic is that of a direct transcription of these formulas, to
-the last bit (``x - 0.0`` and ``(e / e)`` are exact); tests check it with ``==``.
+the last bit (``x - 0.0`` and ``(e / e)`` are exact; squares are products, which are correctly
+rounded where libm's ``pow(x, 2)`` need not be); tests check it with ``==``.
+
+Input must be finite: a NaN position or neighbour raises ValueError (a neighbour at infinity is
+simply out of range).
 
 Outside the paper's model (documented choices, never NaN or inf):
 
@@ -135,7 +139,9 @@ def _local(
         dy = py - qjy
         dist = math.sqrt(dx * dx + dy * dy)
         d = dist - two_rho
-        if d >= ds:
+        if not d < ds:
+            if d != d:  # NaN: refuse rather than treat a broken estimate as "far away"
+                raise ValueError(f"position/neighbours: non-finite neighbour ({qjx}, {qjy})")
             continue
         if dist > 0.0:
             sx = dx / dist
@@ -231,25 +237,42 @@ def potential(
         params: field parameters (validated against ``hull`` once, by the caller).
 
     Returns:
-        ``(phi, grad)``: float, and a new (2,) float array. Always finite for finite input; see
-        the module docstring for the inside-hull and collision-state definitions.
+        ``(phi, grad)``: float, and a new (2,) float array. Always finite for finite input
+        within ~1e150 m of the barge; see the module docstring for the inside-hull and
+        collision-state definitions.
+
+    Raises:
+        ValueError: naming ``position``/``neighbours`` when the result is not finite, which only
+            non-finite (NaN, inf) or astronomically large input produces (checked on the
+            result, so the hot path pays nothing for it).
     """
     px, py = _xy(position)
     g, gx, gy, obstacles = _local(px, py, _neighbour_list(neighbours), hull, params)
     b, bx, by = _beta(obstacles)
     inv_kappa = 1.0 / params.kappa
     damp = math.exp(-(b**inv_kappa))
+    phi = g * damp
     if b >= BETA_COLLISION:
         rep = g / params.kappa * b ** (inv_kappa - 1.0)
-        return g * damp, np.array((damp * (gx - rep * bx), damp * (gy - rep * by)))
-    ex = ey = 0.0
-    for ob in obstacles:
-        w = 1.0 - ob[0]
-        ex += w * ob[2]
-        ey += w * ob[3]
-    norm = math.sqrt(ex * ex + ey * ey)
-    if norm == 0.0:
-        return g * damp, np.array((gx, gy))
-    mag = math.sqrt(gx * gx + gy * gy) + g / params.ds
-    return g * damp, np.array((-mag * (ex / norm), -mag * (ey / norm)))
+        rx = damp * (gx - rep * bx)
+        ry = damp * (gy - rep * by)
+    else:
+        ex = ey = 0.0
+        for ob in obstacles:
+            w = 1.0 - ob[0]
+            ex += w * ob[2]
+            ey += w * ob[3]
+        norm = math.sqrt(ex * ex + ey * ey)
+        if norm == 0.0:
+            rx, ry = gx, gy
+        else:
+            mag = math.sqrt(gx * gx + gy * gy) + g / params.ds
+            rx = -mag * (ex / norm)
+            ry = -mag * (ey / norm)
+    if not (math.isfinite(phi) and math.isfinite(rx) and math.isfinite(ry)):
+        raise ValueError(
+            f"position/neighbours: non-finite field (phi = {phi}, grad = ({rx}, {ry})) from "
+            f"position {px, py} with {len(obstacles)} obstacles in range: input must be finite"
+        )
+    return phi, np.array((rx, ry))
 

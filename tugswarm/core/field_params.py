@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from tugswarm.core.geometry import Hull
 
 __all__ = [
@@ -31,7 +33,9 @@ class FieldParameterError(ValueError):
 
 
 def _real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+        value, (int, float, np.integer, np.floating)
+    ):
         raise FieldParameterError(name, f"must be a real number, got {value!r}")
     x = float(value)
     if not math.isfinite(x):
