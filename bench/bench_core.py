@@ -13,6 +13,10 @@ the numbers can be compared across machines (this one is 2 cores shared by sever
 - ``baseline``: a filterpy `KalmanFilter` (4 states, 2 measurements) predict + update: the
   smallest honest "Kalman cycle" in the same library.
 
+Each is timed twice: wall time (``perf_counter``) and this thread's CPU time (``thread_time``). On
+a shared machine the wall-time tail is mostly time spent waiting for a CPU (the baseline's own p99
+shows how much); the CPU-time tail is what the core itself costs.
+
 Target (issue 4): cycle p99 <= 1 ms.
 
 Run: ``python bench/bench_core.py [--cycles N]``.
@@ -57,11 +61,27 @@ def _percentiles(ns: list[int]) -> tuple[float, float]:
     return float(np.percentile(a, 50)), float(np.percentile(a, 99))
 
 
-def bench_period(cycles: int) -> tuple[list[int], TugCore]:
+class _Timer:
+    """Wall and thread-CPU nanoseconds of one measured region."""
+
+    def __init__(self) -> None:
+        self.wall: list[int] = []
+        self.cpu: list[int] = []
+
+    def __enter__(self) -> _Timer:
+        self._w, self._c = time.perf_counter_ns(), time.thread_time_ns()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.wall.append(time.perf_counter_ns() - self._w)
+        self.cpu.append(time.thread_time_ns() - self._c)
+
+
+def bench_period(cycles: int) -> tuple[_Timer, TugCore]:
     cfg = make_config()  # neighbours need not be in the config: the core hears whoever publishes
     core = TugCore(cfg, "tug1")
     vehicle = ScriptedVehicle(cfg, *OWN_XY, yaw=-math.pi / 2)
-    times: list[int] = []
+    timer, discard = _Timer(), _Timer()
     dt = 0.1
     warmup = 50
     for k in range(cycles + warmup):
@@ -72,53 +92,55 @@ def bench_period(cycles: int) -> tuple[list[int], TugCore]:
         if k == 5:
             events.append(fleet_command(t, 1, FleetCommandKind.START))
         events.append(Tick(t=t))
-        start = time.perf_counter_ns()
-        for event in events:
-            out = core.handle(event)
-        elapsed = time.perf_counter_ns() - start
+        with timer if k >= warmup else discard:
+            for event in events:
+                out = core.handle(event)
         for cmd in out:
             vehicle.command(t, cmd)
-        if k >= warmup:
-            times.append(elapsed)
     assert core.phase is Phase.APPROACH, core.reason
     assert core.control is not None and core.control.neighbours_used == N_NEIGHBOURS, core.control
-    return times, core
+    return timer, core
 
 
-def bench_kernel(core: TugCore, cycles: int) -> list[int]:
+def bench_kernel(core: TugCore, cycles: int) -> _Timer:
     own, barge, table = core.own, core.barge, core.neighbours
     assert own.track is not None and barge.track is not None
     t0 = max(own.track.t, barge.track.t)
-    times: list[int] = []
+    timer = _Timer()
     ids = table.ids()
     for k in range(cycles):
         t = t0 + 0.1 * (k + 1)
-        start = time.perf_counter_ns()
-        own.update_fix(t, np.array(OWN_XY), np.zeros(2), 0.05)
-        own.update_heading(t, -math.pi / 2, 0.0)
-        barge.update_pose(t, np.zeros(2), 0.0, np.zeros(2), 0.0)
-        o, b = own.estimate(t), barge.estimate(t)
-        positions = np.array([table.get(i).track.position_at(t) for i in ids])
-        out = compute(o, b, positions, core.hull, core.field, core.law, core.control_params)
-        times.append(time.perf_counter_ns() - start)
-        assert out.valid and out.neighbours_used == N_NEIGHBOURS
-    return times
+        with timer:
+            _kernel(core, t, ids)
+    return timer
 
 
-def bench_baseline(cycles: int) -> list[int]:
+def _kernel(core: TugCore, t: float, ids: list[str]) -> None:
+    """One cycle's arithmetic: own fix + heading, barge pose, predictions to t, the field with 8 neighbours."""
+    own, barge, table = core.own, core.barge, core.neighbours
+    own.update_fix(t, np.array(OWN_XY), np.zeros(2), 0.05)
+    own.update_heading(t, -math.pi / 2, 0.0)
+    barge.update_pose(t, np.zeros(2), 0.0, np.zeros(2), 0.0)
+    o, b = own.estimate(t), barge.estimate(t)
+    assert o is not None and b is not None
+    positions = np.array([table.get(i).track.position_at(t) for i in ids])
+    out = compute(o, b, positions, core.hull, core.field, core.law, core.control_params)
+    assert out.valid and out.neighbours_used == N_NEIGHBOURS
+
+
+def bench_baseline(cycles: int) -> _Timer:
     kf = KalmanFilter(dim_x=4, dim_z=2)
     kf.F = np.array([[1, 0, 0.1, 0], [0, 1, 0, 0.1], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
     kf.H = np.eye(2, 4)
     kf.R *= 0.01
     kf.Q *= 1e-4
     z = np.zeros(2)
-    times: list[int] = []
+    timer = _Timer()
     for _ in range(cycles):
-        start = time.perf_counter_ns()
-        kf.predict()
-        kf.update(z)
-        times.append(time.perf_counter_ns() - start)
-    return times
+        with timer:
+            kf.predict()
+            kf.update(z)
+    return timer
 
 
 def main() -> None:
@@ -128,16 +150,24 @@ def main() -> None:
     period, core = bench_period(args.cycles)
     kernel = bench_kernel(core, args.cycles)
     base = bench_baseline(args.cycles)
-    b50, b99 = _percentiles(base)
-    print(f"cycles per measurement: {args.cycles}; neighbours within range: {N_NEIGHBOURS}")
-    print(f"{'measurement':<10} {'p50 us':>9} {'p99 us':>9} {'p50/baseline':>13}")
-    for name, ns in (("baseline", base), ("kernel", kernel), ("period", period)):
-        p50, p99 = _percentiles(ns)
-        print(f"{name:<10} {p50:9.1f} {p99:9.1f} {p50 / b50:13.1f}")
-    k99 = _percentiles(kernel)[1]
-    p99 = _percentiles(period)[1]
-    print(f"target p99 <= 1000 us: kernel {'met' if k99 <= 1000 else 'MISSED'}, full period {'met' if p99 <= 1000 else 'MISSED'}")
+    print(f"cycles per measurement: {args.cycles}; neighbours within range: {N_NEIGHBOURS}; load average {_load()}")
+    print(f"{'measurement':<10} {'wall p50':>9} {'wall p99':>9} {'cpu p50':>9} {'cpu p99':>9} {'p50/baseline':>13}  [us]")
+    b50 = _percentiles(base.wall)[0]
+    for name, timer in (("baseline", base), ("kernel", kernel), ("period", period)):
+        w50, w99 = _percentiles(timer.wall)
+        c50, c99 = _percentiles(timer.cpu)
+        print(f"{name:<10} {w50:9.1f} {w99:9.1f} {c50:9.1f} {c99:9.1f} {w50 / b50:13.1f}")
+    for name, timer in (("kernel", kernel), ("period", period)):
+        w99, c99 = _percentiles(timer.wall)[1], _percentiles(timer.cpu)[1]
+        verdict = lambda v: "met" if v <= 1000 else "MISSED"  # noqa: E731
+        print(f"target p99 <= 1000 us, {name}: wall {verdict(w99)}, cpu {verdict(c99)}")
 
+
+def _load() -> str:
+    try:
+        return Path("/proc/loadavg").read_text().split()[0]
+    except OSError:
+        return "?"
 
 if __name__ == "__main__":
     main()

@@ -331,3 +331,15 @@ def test_a_law_that_fails_from_the_start_never_starts() -> None:
     out = loop.run(2.0)
     assert loop.core.phase is Phase.WAITING and loop.core.reason == "waiting: invalid control output"
     assert _vehicle_commands(out) == []
+
+
+def test_tugs_beyond_the_comms_range_are_not_heard() -> None:
+    config = make_config(radio__comms_range_m=2.5)
+
+    def extra(t: float, k: int) -> list:
+        return [Received(t=t, message=neighbour_state(t, k + 1, "tug2", 0.0, 6.0), key_id="tug2"),  # 3 m away
+                Received(t=t, message=neighbour_state(t, k + 1, "tug3", 1.5, 3.0), key_id="tug3")]  # 1.5 m away
+
+    loop = _approaching(extra=extra, config=config)
+    assert loop.core.neighbours.ids() == ["tug3"]
+    assert loop.core.counters.get("dropped.neighbour:out_of_range") >= 10

@@ -61,7 +61,6 @@ __all__ = [
     "Track",
     "ekf_predict",
     "ekf_update",
-    "mahalanobis2",
     "gate_threshold",
     "wrap_angle",
 ]
@@ -254,11 +253,6 @@ def ekf_update(
     return x + K @ y, _symmetric(I_KH @ P @ I_KH.T + K @ R @ K.T)  # P = (I-KH)P(I-KH)' + KRK'
 
 
-def mahalanobis2(y: np.ndarray, S: np.ndarray) -> float:
-    """Squared Mahalanobis distance ``y' S^-1 y`` (solve, not invert)."""
-    return float(y @ np.linalg.solve(S, y))
-
-
 _GATES: dict[tuple[int, float], float] = {}
 
 
@@ -303,7 +297,7 @@ class Track:
         last_d2: squared Mahalanobis distance of the last measurement offered.
     """
 
-    __slots__ = ("model", "params", "ekf", "t", "rejects", "last_d2")
+    __slots__ = ("model", "params", "ekf", "t", "rejects", "last_d2", "_fq")
 
     def __init__(self, model: Model, x0: np.ndarray, P0: np.ndarray, t: float, params: EstimatorParams) -> None:
         self.model = model
@@ -312,6 +306,7 @@ class Track:
         self.t = t
         self.rejects: dict[str, int] = {}
         self.last_d2 = 0.0
+        self._fq: tuple[float, np.ndarray, np.ndarray] | None = None  # (dt, F, Q) of a linear model, reused
         self._set(np.asarray(x0, dtype=float).copy(), _symmetric(np.asarray(P0, dtype=float)))
 
     @property
@@ -334,9 +329,13 @@ class Track:
         if dt <= 0.0:
             return self.x.copy(), self.P.copy()
         m = self.model
-        F = m.F(self.x, dt)
-        fx = F @ self.x if m.linear else m.fx(self.x, dt)
-        x, P = ekf_predict(self.x, self.P, fx, F, m.Q(self.x, dt, self.params))
+        if m.linear:  # F and Q depend on dt only; ticks and messages mostly repeat the same dt
+            if self._fq is None or self._fq[0] != dt:
+                self._fq = (dt, m.F(self.x, dt), m.Q(self.x, dt, self.params))
+            _, F, Q = self._fq
+            x, P = ekf_predict(self.x, self.P, F @ self.x, F, Q)
+        else:
+            x, P = ekf_predict(self.x, self.P, m.fx(self.x, dt), m.F(self.x, dt), m.Q(self.x, dt, self.params))
         if m.angle_index is not None:
             x[m.angle_index] = wrap_angle(float(x[m.angle_index]))
         return x, P

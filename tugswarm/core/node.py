@@ -39,7 +39,7 @@ from tugswarm.core.laws import make_law
 from tugswarm.core.messages import BargePose, FleetCommand, FleetCommandKind, TugState, TugStatus
 from tugswarm.core.messages import Phase as WirePhase
 from tugswarm.core.modes import CONTROLLING, Phase, Trigger, step
-from tugswarm.core.neighbours import Admission, NeighbourParams, NeighbourTable
+from tugswarm.core.neighbours import NeighbourParams, NeighbourTable
 
 __all__ = ["CoreTuning", "TugCore"]
 
