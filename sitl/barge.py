@@ -13,17 +13,20 @@ Barge model (no published set for a 2 m flat barge exists, reference notes A2(d)
 * Clarke et al. (1983) as coded in PVS ``models.clarke83``: sway added mass
   ``-Y_vdot = S (1 + 0.16 Cb B/T - 5.1 (B/L)^2) 0.5 rho L^3`` and yaw added inertia
   ``-N_rdot = S (1/12 + 0.017 Cb B/T - 0.33 B/L) 0.5 rho L^5`` with ``S = pi (T/L)^2``. This is the tuning
-  the reference asks for: shoeboxpy's 0.2 m sway added mass is low for a flat box; Clarke gives 0.35 m
+  the reference asks for: shoeboxpy's 0.2 m sway added mass is low for a flat box; Clarke gives 0.34 m
   here (Otter 1.5 m_hull, Tito Neri ~3 m). The Y_rdot / N_vdot couplings are dropped: a box is
   fore-aft symmetric, so they vanish by symmetry. B/T = 7 is outside Clarke's regression range
   (UNCONFIRMED validity; the order of magnitude agrees with 2-D strip theory of a flat plate);
 * quadratic drag added by us (a barge at 0.1-0.5 m/s is in the quadratic regime): surge
   ``0.5 rho Cd_x B T`` with a blunt-box Cd_x = 1.0 (an assumption), sway ``0.5 rho Cd_y L T`` with Hoerner's
-  2-D cross-flow Cd_y (PVS ``gnc.Hoerner``, 0.59 at B/2T = 3.5), yaw the strip integral of the same
+  2-D cross-flow Cd_y (PVS ``gnc.Hoerner``, 0.58 at B/2T = 3.5), yaw the strip integral of the same
   cross-flow, ``0.5 rho Cd_y T L^4 / 32``.
 
 Default (2.0 m x 0.7 m hull of ``configs/demo.toml``, draft 0.10 m, Cb 0.9): m = 129.2 kg,
-I_z = 48.3 kg m^2, added mass (12.9, 45.7 kg, 9.6 kg m^2); M = diag(142.1, 174.9 kg, 57.9 kg m^2).
+I_z = 48.3 kg m^2, added mass (12.9 kg, 44.5 kg, 9.65 kg m^2), M = diag(142.1 kg, 173.7 kg, 58.0 kg m^2);
+damping linear (6.46, 6.46 N s/m, 2.42 N m s), quadratic (35.9, 59.6 N s^2/m^2, 14.9 N m s^2). One
+default tug pushing at full thrust moves it at 0.23 m/s, six at 0.59 m/s; its current-drift time
+constant (linear damping only, at low relative speed) is 22 s.
 
 Barge + attached tugs (:class:`Composite`): a captured tug rides rigidly at a body-frame pose
 ``(x_a, y_a, phi_a)``, so the pair is one rigid body whose generalized velocity is the barge's ``nu_b``.

@@ -41,14 +41,16 @@ and Reynolds effects do not Froude-scale), and the Otter's strip-theory cross-fl
 quadratic sway term ``0.5 rho Cd L T |v_r| v_r`` with Hoerner's 2-D Cd = 1.0 at the pontoon's B/2T = 0.64
 (PVS ``gnc.Hoerner``). Windage height 0.15 L is a guess (no published Otter windage area).
 
-Derived numbers for the default 0.5 m tug (lam = 0.25; :func:`derived_numbers` recomputes them):
+Derived numbers for the default 0.5 m tug (lam = 0.25; :func:`derived_numbers` recomputes them, the
+turning figures are from a 10 s run of this model):
 
-    mass 1.25 kg (M11 = 1.336, M22 = 2.539 kg, M33 = 0.0417 kg m^2), beam 0.27 m, draft 4.9 cm
-    bollard thrust 1.87 N per prop ahead, 1.04 N astern; 3.74 N for the pair (0.30 kgf)
-    terminal speed 1.543 m/s ahead (both props full), 0.99 m/s astern
+    mass 1.25 kg (M11 = 1.336 kg, M22 = 2.539 kg, M33 = 0.0416 kg m^2), beam 0.27 m, draft 4.9 cm
+    bollard thrust 1.870 N per prop ahead, 1.042 N astern; 3.74 N (0.38 kgf) for the pair ahead
+    terminal speed 1.543 m/s ahead (both props full), 1.031 m/s astern
     surge time constant at full speed M11 / (dDrag/du) = 0.37 s; thruster lag T_n = 0.05 s
-    pivot turn (left full astern, right matched ahead, no net surge): 0.75 rad/s = 43 deg/s
-    full differential (right +1, left -1): about 0.76 rad/s while creeping ahead
+    pivot turn (left full astern, right matched ahead, no net surge force): 0.61 rad/s = 35 deg/s
+    full differential (left -1, right +1): 0.77 rad/s = 44 deg/s while creeping ahead at 0.45 m/s
+    left 0.5, right 1.0: 0.73 rad/s at 1.18 m/s, a turning radius of 1.6 m
 
 Cross-check against the TU Delft Tito Neri model tug (L = 0.97 m, m = 16.9 kg, two ~3.2 N thrusters,
 u_max ~ 1 m/s; Haseltalab & Negenborn 2019, reference A2(c)): the Otter Froude-scaled to 0.97 m would
