@@ -34,6 +34,7 @@ CAPABILITIES = 1 | 2 | 4 | 8 | 64 | 128 | 256 | 8192 | 16384 | 32768
 SET_POSITION_TARGET_GLOBAL_INT, MAVLINK2, MISSION_FENCE, MISSION_RALLY. Not FTP (32): not implemented."""
 
 _GYRO, _ACCEL, _MAG, _GPS, _MOTORS, _AHRS, _BATTERY, _PREARM = 1, 2, 4, 32, 0x8000, 0x200000, 0x2000000, 0x10000000
+_GEOFENCE = 0x100000
 EKF_FLAGS_OK = 0x37F
 """ATTITUDE|VEL_HORIZ|VEL_VERT|POS_HORIZ_REL|POS_HORIZ_ABS|POS_VERT_ABS|POS_VERT_AGL|PRED_POS_HORIZ_REL|ABS (SITL AHRS)."""
 EKF_FLAGS_NO_GPS = 0x1 | 0x80
@@ -155,7 +156,9 @@ def sys_status(c: TelemetryContext):
         return None  # only sent after vehicle init
     present = _GYRO | _ACCEL | _MAG | _GPS | _AHRS | _BATTERY | _PREARM | (0 if c.tracker else _MOTORS)
     enabled = present & ~_MOTORS | (_MOTORS if ap.armed else 0)
-    health = _GYRO | _ACCEL | _MAG | _BATTERY | (_MOTORS if not c.tracker else 0)
+    # ArduPilot sets the GEOFENCE health bit whenever the fence has not failed, fence or no fence
+    # (MAVProxy's fence module announces "fence breach" when it is missing)
+    health = _GYRO | _ACCEL | _MAG | _BATTERY | _GEOFENCE | (_MOTORS if not c.tracker else 0)
     if ap.nav is not None and ap.nav.fix:
         health |= _GPS
     if ap.ekf_origin_ne is not None:
