@@ -41,9 +41,14 @@ def test_invalid_hulls_name_the_reason(vertices: object, reason: str) -> None:
     assert isinstance(info.value, ValueError)
 
 
-def test_regular_polygon_rejects_bad_n() -> None:
+def test_constructors_reject_bad_sizes() -> None:
     with pytest.raises(HullError, match="n >= 3"):
         Hull.regular_polygon(2, 1.0)
+    with pytest.raises(HullError, match="radius > 0"):
+        Hull.regular_polygon(5, -1.0)
+    for size in ((0.0, 1.0), (2.0, -1.0), (math.nan, 1.0)):
+        with pytest.raises(HullError, match="length, width > 0"):
+            Hull.rectangle(*size)
 
 
 def test_clockwise_input_is_made_ccw_keeping_vertex_zero() -> None:

@@ -194,6 +194,8 @@ class Hull:
     @classmethod
     def rectangle(cls, length: float, width: float) -> Hull:
         """Rectangle centred on the origin, ``length`` along body x and ``width`` along y (m)."""
+        if not (length > 0.0 and width > 0.0):
+            raise HullError(f"a rectangle needs length, width > 0, got {length!r}, {width!r}")
         a, b = 0.5 * float(length), 0.5 * float(width)
         return cls([(-a, -b), (a, -b), (a, b), (-a, b)])
 
@@ -203,6 +205,8 @@ class Hull:
         angle ``rotation_rad`` from body x."""
         if int(n) != n or n < 3:
             raise HullError(f"a regular polygon needs an integer n >= 3, got {n!r}")
+        if not radius > 0.0:
+            raise HullError(f"a regular polygon needs radius > 0, got {radius!r}")
         ang = rotation_rad + 2.0 * np.pi * np.arange(int(n)) / int(n)
         return cls(np.column_stack((radius * np.cos(ang), radius * np.sin(ang))))
 
