@@ -49,8 +49,11 @@ def main(argv: list[str] | None = None) -> int:
                          param_overrides=tuple(args.param))
     try:
         sim = Sim.from_config(cfg, seed=args.seed, options=options)
-    except ValueError as err:
-        print(f"error: {args.config}: {err}", file=sys.stderr)
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except ValueError as err:  # a --param name the emulated Rover does not have
+        print(f"error: --param {err}", file=sys.stderr)
         return 2
     names = [t.id for t in cfg.tugs] + ["barge-tracker"]
     sysids = [t.sysid for t in cfg.tugs] + [cfg.barge.sysid]

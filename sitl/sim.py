@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Hashable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -30,6 +30,7 @@ from sitl.sensors import BARGE
 from sitl.telemetry import Geo
 from sitl.vehicle import Vehicle
 from sitl.world import World
+from tugswarm.config import ConfigError, FleetConfig
 from tugswarm.core.frames import GeoOrigin
 
 __all__ = ["Sim", "SimOptions"]
@@ -89,9 +90,21 @@ class Sim:
         self._feed_sensors()
 
     @classmethod
-    def from_config(cls, cfg, seed: int | None = None, options: SimOptions | None = None) -> Sim:
-        """Build from a :class:`tugswarm.config.FleetConfig` (start poses, hull, sysids, physics rate)."""
+    def from_config(cls, cfg: FleetConfig, seed: int | None = None, options: SimOptions | None = None) -> Sim:
+        """Build from a fleet config (start poses, hull, sysids, physics rate, ``sitl.autopilot_params``).
+
+        ``options.param_overrides`` are applied after the config's ``sitl.autopilot_params``.
+
+        Raises:
+            ConfigError: ``sitl.autopilot_params`` names a parameter the emulated Rover does not have.
+        """
         opts = options or SimOptions(client_timeout_s=cfg.sitl.client_timeout_s)
+        for i, (name, value) in enumerate(cfg.sitl.autopilot_params):
+            try:
+                ParamTable(overrides=((name, value),))
+            except ValueError as err:
+                raise ConfigError(cfg.source, f"sitl.autopilot_params[{i}]", str(err)) from None
+        opts = replace(opts, param_overrides=tuple(cfg.sitl.autopilot_params) + opts.param_overrides)
         poses = [(t.start_xy_m[0], t.start_xy_m[1], math.radians(t.start_yaw_deg)) for t in cfg.tugs]
         barge = (cfg.barge.start_xy_m[0], cfg.barge.start_xy_m[1], math.radians(cfg.barge.start_yaw_deg))
         world = World.create(tug_start_poses=poses, barge_start_pose=barge,

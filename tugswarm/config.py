@@ -214,8 +214,16 @@ class SitlSection:
     """Physics step rate."""
     client_timeout_s: float = 10.0
     """An endpoint keeps sending to a client for this long after its last packet."""
+    autopilot_params: tuple[tuple[str, float], ...] = ()
+    """ArduPilot parameters for every emulated tug autopilot, like a ``.parm`` file:
+    ``[["WP_SPEED", 0.4], ["LOIT_RADIUS", 0.2]]`` (names are checked by the SITL; see docs/sitl.md)."""
 
     def __post_init__(self) -> None:
+        if not self.client_timeout_s > 0:
+            raise ValueError(f"client_timeout_s: must be > 0, got {self.client_timeout_s}")
+        for i, (name, value) in enumerate(self.autopilot_params):
+            if not name or not math.isfinite(value):
+                raise ValueError(f"autopilot_params: entry {i} must be [NAME, finite number], got {[name, value]}")
         if not 1024 <= self.base_port <= 65000:
             raise ValueError(f"base_port: must be in 1024..65000, got {self.base_port}")
         if not 1 <= self.port_stride <= 100:

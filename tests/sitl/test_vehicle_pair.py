@@ -151,3 +151,19 @@ def test_attachment_is_reported_at_once_when_the_tug_touches_the_barge() -> None
     before = [t for t, value in reports if value == 0 and t < first]
     assert before and first - before[-1] < 0.5 + 0.05  # sent on the change, not only at the 2 Hz tick
     assert all(value == 1 for t, value in reports if t > first)
+
+
+def test_config_autopilot_params_reach_every_tug_and_unknown_names_name_the_key() -> None:
+    import tomllib
+
+    from tugswarm.config import ConfigError, parse_config
+
+    raw = tomllib.loads((ROOT / "configs" / "demo.toml").read_text())
+    raw["sitl"]["autopilot_params"] = [["WP_SPEED", 0.4], ["LOIT_RADIUS", 0.2]]
+    sim = Sim.from_config(parse_config(raw, "demo.toml"))
+    assert all(ap.p.wp_speed_mps == pytest.approx(0.4) for ap in sim.autopilots[:-1])
+    assert sim.autopilots[0].params.get("LOIT_RADIUS") == pytest.approx(0.2)
+    assert sim.autopilots[-1].p.wp_speed_mps == pytest.approx(0.5)  # the barge tracker keeps defaults
+    raw["sitl"]["autopilot_params"] = [["WP_SPEED", 0.4], ["WP_SPEDD", 0.4]]
+    with pytest.raises(ConfigError, match=r"demo.toml: sitl.autopilot_params\[1\]: WP_SPEDD: unknown parameter"):
+        Sim.from_config(parse_config(raw, "demo.toml"))
