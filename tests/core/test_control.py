@@ -140,13 +140,11 @@ def test_compute_reports_clearance_and_validity() -> None:
     np.testing.assert_allclose(out.velocity_mps, [0.0, -out.speed_mps], atol=1e-9)
 
 
-def test_compute_flags_non_finite_output() -> None:
+def test_compute_flags_non_finite_input_without_evaluating_the_field() -> None:
     bad = BargeEstimate(t=0.0, position_m=np.array([math.nan, 0.0]), yaw_rad=0.0, velocity_mps=np.zeros(2), yaw_rate_radps=0.0, cov=np.eye(3))
-    with np.errstate(invalid="ignore"):
-        try:
-            out = compute(_own(0.0, 3.0), bad, np.zeros((0, 2)), HULL, FIELD, LAW, PARAMS)
-        except ValueError:
-            return  # refusing to evaluate is as good as flagging
+    out = compute(_own(0.0, 3.0), bad, np.zeros((0, 2)), HULL, FIELD, LAW, PARAMS)
+    assert not out.valid and out.speed_mps == 0.0
+    out = compute(_own(0.0, 3.0), _barge(), np.array([[math.inf, 0.0]]), HULL, FIELD, LAW, PARAMS)
     assert not out.valid
 
 

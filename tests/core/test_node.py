@@ -254,3 +254,16 @@ def test_measurements_alone_never_command() -> None:
     vehicle = ScriptedVehicle(CFG, 0.0, 3.0)
     assert all(core.handle(e) == [] for e in vehicle.events(0.0, every=1, k=0))
     assert np.isfinite(core.own.estimate(0.0).position_m).all()
+
+
+def test_hold_right_after_start_is_sent_even_before_the_heartbeat_shows_guided() -> None:
+    # The last heartbeat still says HOLD, but it predates our GUIDED request: it proves nothing.
+    loop = _loop()
+    loop.run(1.0)
+    loop.start()
+    loop.run(0.3)
+    assert loop.vehicle.mode == vh.RoverMode.GUIDED and loop.core._hb.mode == vh.RoverMode.HOLD
+    loop.command(FleetCommandKind.HOLD, 2)
+    out = loop.run(0.2)
+    assert vh.SetMode(mode=vh.RoverMode.HOLD) in out
+    assert loop.vehicle.mode == vh.RoverMode.HOLD

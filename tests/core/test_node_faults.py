@@ -9,7 +9,7 @@ import pytest
 
 from tugswarm.core import vehicle as vh
 from tugswarm.core.commands import PublishKind
-from tugswarm.core.events import Liveliness, Received
+from tugswarm.core.events import Liveliness, Received, Tick
 from tugswarm.core.laws import LAWS, register_law
 from tugswarm.core.messages import FleetCommandKind, Health, TugState
 from tugswarm.core.modes import Phase
@@ -343,3 +343,15 @@ def test_tugs_beyond_the_comms_range_are_not_heard() -> None:
     loop = _approaching(extra=extra, config=config)
     assert loop.core.neighbours.ids() == ["tug3"]
     assert loop.core.counters.get("dropped.neighbour:out_of_range") >= 10
+
+
+def test_an_estimate_gone_nan_is_a_fault_not_a_crash_nor_a_setpoint() -> None:
+    loop = _approaching()
+    assert loop.core.own.track is not None
+    loop.core.own.track.ekf.x[0] = math.nan  # whatever corrupted it, the outputs must stay clean
+    out = loop.feed(Tick(t=loop.t))  # a tick before the next fix
+    assert loop.core.phase is Phase.FAULT and loop.core.reason == "invalid control output"
+    assert _all_finite(setpoints(out)) and vh.SetMode(mode=vh.RoverMode.HOLD) in out
+    assert published(out, PublishKind.STATE) == []  # a NaN state is not published either
+    loop.run(1.0)  # the next fix restarts the own track: it recovers by itself
+    assert loop.core.phase is Phase.APPROACH

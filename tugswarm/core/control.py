@@ -171,7 +171,17 @@ def compute(
     law: ControlLaw,
     params: ControlParams,
 ) -> ControlOutput:
-    """Evaluate the field for ``own`` and turn it into a boat command."""
+    """Evaluate the field for ``own`` and turn it into a boat command.
+
+    Non-finite inputs (an estimate gone bad) give an output with ``valid=False`` and zeros, without
+    evaluating the field (which refuses NaN).
+    """
+    inputs = np.concatenate([own.position_m, [own.yaw_rad], barge.position_m, [barge.yaw_rad, barge.yaw_rate_radps],
+                             barge.velocity_mps, np.asarray(neighbours_m, dtype=float).reshape(-1)])
+    if not np.all(np.isfinite(inputs)):
+        zero = np.zeros(2)
+        return ControlOutput(velocity_mps=zero, speed_mps=0.0, yaw_rad=0.0, field_velocity_mps=zero, phi=math.nan,
+                             body_position_m=zero, clearance_m=math.nan, neighbours_used=len(neighbours_m), valid=False)
     v, phi, r_i = field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params)
     speed, yaw = boat_command(v, own.yaw_rad, params)
     cmd = np.array([speed * math.cos(yaw), speed * math.sin(yaw)])

@@ -137,6 +137,8 @@ class OwnEstimator:
             P0 = np.diag([sp**2, sp**2, v_var, v_var, yaw_var, p.yaw_rate_std_radps**2 * 4.0])
             return x0, P0
 
+        if self.track is not None and not self.track.finite:
+            self.track = None  # corrupted (it cannot happen from valid inputs): start again from this fix
         if self.track is None:
             x0, P0 = init()
             self.track = Track(OWN_MODEL, x0, P0, t, p)

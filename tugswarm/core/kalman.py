@@ -317,6 +317,11 @@ class Track:
     def P(self) -> np.ndarray:
         return self.ekf.P
 
+    @property
+    def finite(self) -> bool:
+        """False if a NaN or infinity got into ``x`` or ``P`` (then only a restart helps)."""
+        return bool(np.isfinite(self.ekf.x).all() and np.isfinite(self.ekf.P).all())
+
     def _set(self, x: np.ndarray, P: np.ndarray) -> None:
         if self.model.angle_index is not None:
             x[self.model.angle_index] = wrap_angle(float(x[self.model.angle_index]))
@@ -379,6 +384,11 @@ class Track:
         """
         if t < self.t:
             return Verdict.OUT_OF_ORDER
+        if reinit is not None and not self.finite:  # corrupted: nothing to gate against
+            x0, P0 = reinit()
+            self._set(x0.copy(), _symmetric(P0))
+            self.t, self.rejects = t, {}
+            return Verdict.RESET
         x_pred, P_pred = self.predicted(t)
         Hm = H(x_pred) if callable(H) else H
         h = hx if hx is not None else (lambda s: Hm @ s)

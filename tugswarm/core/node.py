@@ -116,6 +116,7 @@ class TugCore:
         self._seq = {"state": 0, "status": 0}
         self._t = -math.inf
         self._logs: list[LogRecord] = []  # noted between ticks, emitted on the next one
+        self._last_yaw: float | None = None  # ENU yaw of the last setpoint sent
 
     # ------------------------------------------------------------------ inbound
     def handle(self, event: Event) -> list[Command]:
@@ -339,9 +340,10 @@ class TugCore:
 
     def _request_mode(self, t: float, mode: int) -> list[Command]:
         hb = self._hb
-        if hb is not None and hb.mode == mode:
-            return []
         last = self._requests[-1] if self._requests else None
+        # The heartbeat only proves the mode if it is newer than our last request for another mode.
+        if hb is not None and hb.mode == mode and (last is None or last[1] == mode or hb.t > last[0]):
+            return []
         if last is not None and last[1] == mode and t - last[0] < self.tuning.command_retry_s:
             return []
         self._requests = [r for r in self._requests if t - r[0] <= self.tuning.mode_confirm_s] + [(t, mode)]
@@ -349,9 +351,9 @@ class TugCore:
 
     def _request_arm(self, t: float, arm: bool) -> list[Command]:
         hb = self._hb
-        if hb is not None and hb.armed == arm:
-            return []
         last = self._arm_request
+        if hb is not None and hb.armed == arm and (last is None or last[1] == arm or hb.t > last[0]):
+            return []
         if last is not None and last[1] == arm and t - last[0] < self.tuning.command_retry_s:
             return []
         self._arm_request = (t, arm)
@@ -362,9 +364,12 @@ class TugCore:
         if p is Phase.OVERRIDDEN or p is Phase.CONNECTING or not link_ok:
             return []
         out: list[Command] = []
-        if before is Phase.APPROACH and p is not Phase.APPROACH and own is not None:
-            # Stop first: if HOLD is refused or lost, a zero-speed target still stops the boat.
-            out.append(vh.VelocitySetpoint(vel_east_mps=0.0, vel_north_mps=0.0, yaw_ned_rad=yaw_to_compass(own.yaw_rad)))
+        if before is Phase.APPROACH and p is not Phase.APPROACH:
+            # Stop first: if HOLD is refused or lost, a zero-speed target still stops the boat. Its
+            # heading is the current one (or the last commanded one if the estimate went bad).
+            yaw = own.yaw_rad if own is not None and math.isfinite(own.yaw_rad) else self._last_yaw
+            if yaw is not None:
+                out.append(vh.VelocitySetpoint(vel_east_mps=0.0, vel_north_mps=0.0, yaw_ned_rad=yaw_to_compass(yaw)))
         if p is Phase.APPROACH:
             out += self._request_mode(t, _M.GUIDED)
             out += self._request_arm(t, True)
@@ -372,6 +377,7 @@ class TugCore:
             ctl = self.control
             if due and ctl is not None and ctl.valid:
                 send_yaw = ctl.speed_mps == 0.0 or self.control_params.always_send_yaw
+                self._last_yaw = ctl.yaw_rad
                 out.append(vh.VelocitySetpoint(
                     vel_east_mps=float(ctl.velocity_mps[0]),
                     vel_north_mps=float(ctl.velocity_mps[1]),
