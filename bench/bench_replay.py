@@ -7,8 +7,8 @@ harness ``tests/record_support.sitl_mission``). Then, each ``--repeats`` times, 
 - ``read``: `MissionLogReader` over the whole file (CRC checks, JSON/base64 decode), the baseline;
 - ``replay``: `tugswarm.replay.replay_log` (read + decode through the codecs + the core + encode +
   exact comparison): records/s and logged seconds per wall second, and its ratio to ``read``;
-- ``pump``: the logged inputs through a fresh core without a sink vs ``pump+record`` with a
-  `MissionRecorder` (mcap + tlog) as sink: the recording overhead of a live daemon per step.
+- ``pump``: the logged inputs through a fresh core (no sink), and ``record``: the same steps
+  written by a `MissionRecorder` (mcap + tlog) alone, i.e. what recording adds to a live daemon.
 
 Run: ``python bench/bench_replay.py [--seconds 180] [--repeats 5]``.
 """
@@ -68,29 +68,42 @@ def main() -> None:
     read_s = _median_time(lambda: sum(1 for _ in MissionLogReader(log).records()), args.repeats)
     replay_s = _median_time(lambda: replay_log(log), args.repeats)
 
-    def run_pump(sink_dir: Path | None) -> None:
+    def run_pump() -> None:
         core, codecs = build(cfg, "tug1")
-        if sink_dir is None:
-            for _ in pump(core, codecs, inputs):
-                pass
-            return
-        with MissionRecorder.in_run_dir(sink_dir, reader.header) as rec:
-            for _ in pump(core, codecs, inputs, sink=rec):
-                pass
+        for _ in pump(core, codecs, inputs):
+            pass
 
-    pump_s = _median_time(lambda: run_pump(None), args.repeats)
-    rec_s = _median_time(lambda: run_pump(work / "rerecord"), args.repeats)
+    core, codecs = build(cfg, "tug1")
+    steps = list(pump(core, codecs, inputs))
+
+    def run_record() -> None:  # the sink alone, on precomputed steps: what recording adds to a live step
+        with MissionRecorder.in_run_dir(work / "rerecord", reader.header) as rec:
+            for step in steps:
+                rec.input(step.input)
+                rec.outputs(step)
+
+    # interleaved, so that load from other processes on this shared machine hits every figure alike
+    times: dict[str, list[float]] = {"read": [], "replay": [], "pump": [], "record": []}
+    jobs = {"read": lambda: sum(1 for _ in MissionLogReader(log).records()), "replay": lambda: replay_log(log),
+            "pump": run_pump, "record": run_record}
+    for _ in range(args.repeats):
+        for name, job in jobs.items():
+            t0 = time.perf_counter()
+            job()
+            times[name].append(time.perf_counter() - t0)
+    read_s, replay_s, pump_s, rec_s = (statistics.median(times[k]) for k in ("read", "replay", "pump", "record"))
 
     n = len(records)
-    print(f"\nmedians of {args.repeats} runs:")
+    print(f"\nmedians of {args.repeats} interleaved runs:")
     print(f"  read (baseline)   {read_s:7.3f} s  {n / read_s:10.0f} records/s")
     print(f"  replay            {replay_s:7.3f} s  {n / replay_s:10.0f} records/s  "
           f"{span_s / replay_s:7.1f} logged s per wall s   ratio replay/read {replay_s / read_s:.2f}")
     print(f"  pump (no sink)    {pump_s:7.3f} s  {len(inputs) / pump_s:10.0f} inputs/s  "
           f"{1e6 * pump_s / len(inputs):7.1f} us per input")
-    print(f"  pump + record     {rec_s:7.3f} s  {len(inputs) / rec_s:10.0f} inputs/s  "
-          f"{1e6 * rec_s / len(inputs):7.1f} us per input   recording overhead "
-          f"{1e6 * (rec_s - pump_s) / len(inputs):.1f} us per input ({100 * (rec_s / pump_s - 1):.0f} %)")
+    print(f"  record (sink)     {rec_s:7.3f} s  {n / rec_s:10.0f} records/s  "
+          f"{1e6 * rec_s / len(inputs):7.1f} us per input = {100 * rec_s / pump_s:.0f} % of the pump's time")
+    print(f"  live cost of recording: {rec_s / span_s * 100:.2f} % of one core for this tug "
+          f"({len(inputs) / span_s:.0f} inputs/s)")
     print(f"\n(files in {work})")
 
 
