@@ -153,9 +153,11 @@ class RatesSection:
     """Own-state publication to the neighbours."""
     status_hz: float = 1.0
     """Status publication (phase, health, counters)."""
+    barge_hz: float = 10.0
+    """Barge pose publication by the barge bridge."""
 
     def __post_init__(self) -> None:
-        for name in ("control_hz", "state_hz", "status_hz"):
+        for name in ("control_hz", "state_hz", "status_hz", "barge_hz"):
             value = getattr(self, name)
             if not 0.1 <= value <= 100.0:
                 raise ValueError(f"{name}: must be in 0.1..100 Hz, got {value}")
