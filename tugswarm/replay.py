@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from tugswarm.record.mcaplog import CorruptLogError, LogHeader, MissionLogReader
+from tugswarm.record.mcaplog import LogHeader
+from tugswarm.record.mcapreader import CorruptLogError, MissionLogReader
 from tugswarm.record.records import INBOUND_TYPES, CoreError, Inbound, LogRecord, Outbound, describe
 
 __all__ = ["main", "replay_log", "find_logs", "TugReplay", "Divergence", "Group"]
