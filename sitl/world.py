@@ -15,7 +15,7 @@ Stable API (consumed by the autopilot emulation and the SITL server)::
                          env_params=EnvironmentParams(), gps_params=GpsParams(),
                          compass_params=CompassParams(), contact_params=ContactParams(),
                          tug_start_poses=[[x, y, yaw], ...], barge_start_pose=(x, y, yaw),
-                         seed=0, physics_hz=100.0)          # or World(WorldSpec(...))
+                         seed=0, physics_hz=100.0, integrator="rk4")   # or World(WorldSpec(...))
     world.step(motor_commands)        # (N, 2) left/right in [-1, 1], or None to hold the last ones
     world.set_motor_commands(ids, c)  # update only some tugs (ids (k,), c (k, 2)); held until changed
     world.t, world.dt, world.step_count, world.n_tugs
@@ -34,10 +34,16 @@ Stable API (consumed by the autopilot emulation and the SITL server)::
 Commands map straight to the thrusters (see :mod:`sitl.dynamics`); an emulated autopilot's mixer output
 (left, right) in [-1, 1] is exactly this input. A command is saturated, never rejected.
 
-One step: thruster lag -> propeller and wind wrenches -> RK4 of the free tugs and of the barge composite
-(barge + attached tugs, :mod:`sitl.barge`) -> attached tugs follow the barge -> contacts (tug-tug, then
-tug-barge: capture, impacts, position correction, impulses; :mod:`sitl.contact`) -> workspace check ->
-``t += dt`` -> sensors sample at the new ``t`` -> the environment's variation advances.
+One step: thruster lag -> propeller and wind wrenches -> integrate (RK4 by default) the free tugs and the
+barge composite (barge + attached tugs, :mod:`sitl.barge`) -> attached tugs follow the barge -> ``t += dt``
+-> contacts (tug-tug, then tug-barge: capture, impacts, position correction, impulses; :mod:`sitl.contact`)
+-> workspace check -> sensors sample at the new ``t`` -> the environment's variation advances.
+A start pose whose bow is within the capture tolerance of the hull is captured at construction (handy
+for scenarios that begin attached); overlapping start poses are separated at construction.
+
+Readings are drained: :meth:`World.sensor_readings` returns what became available since the previous call
+(called once per step, that is "this step"), each stamped with its measurement time ``t_s`` and
+``available_t_s = t_s + latency``. Incidents accumulate in :attr:`World.incidents` (never cleared).
 """
 
 from __future__ import annotations

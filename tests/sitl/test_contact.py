@@ -72,12 +72,8 @@ def test_disc_pairs_brute_force_and_tree_agree():
     xy = rng.uniform(0, 12, (150, 2))
     i, j, d = disc_pairs(xy, 0.9)  # kd-tree path (n > 96)
     got = {(a, b): dd for a, b, dd in zip(i.tolist(), j.tolist(), d.tolist())}
-    want = {}
-    for a in range(150):
-        for b in range(a + 1, 150):
-            dd = float(np.hypot(*(xy[b] - xy[a])))
-            if dd < 0.9:
-                want[(a, b)] = dd
+    dist = np.hypot(*(xy[None, :, :] - xy[:, None, :]).transpose(2, 0, 1))
+    want = {(a, b): float(dist[a, b]) for a, b in zip(*np.nonzero(np.triu(dist < 0.9, 1)))}
     assert got.keys() == want.keys() and len(want) > 20
     for k, dd in want.items():
         assert got[k] == pytest.approx(dd)

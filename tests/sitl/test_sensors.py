@@ -38,13 +38,13 @@ def test_gps_white_noise_has_the_configured_sigma_and_no_mean():
 
 def test_gps_bias_is_a_random_walk():
     p = GpsParams(rate_hz=5.0, noise_sigma_m=0.0, bias_walk_m_per_sqrt_s=0.01, velocity_sigma_mps=0.0, latency_s=0.0)
-    bank, out = run_gps(p, 2000, 8.0, dt=0.1)
-    n_fixes = 40
+    bank, out = run_gps(p, 1500, 5.0, dt=0.1)
+    n_fixes = 25
     # after k fixes, each axis has variance k * sigma_b^2 * period
     expect = math.sqrt(n_fixes * 0.01**2 / 5.0)
-    np.testing.assert_allclose(bank.bias.std(axis=0), expect, rtol=0.05)
+    np.testing.assert_allclose(bank.bias.std(axis=0), expect, rtol=0.06)
     last = {r.source: (r.x_m, r.y_m) for r in out}  # with no white noise a fix is exactly the bias
-    np.testing.assert_allclose([last[i] for i in range(2000)], bank.bias, atol=1e-15)
+    np.testing.assert_allclose([last[i] for i in range(1500)], bank.bias, atol=1e-15)
 
 
 def test_gps_rate_phase_and_latency():

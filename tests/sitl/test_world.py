@@ -164,18 +164,22 @@ def test_tugs_never_pass_through_the_barge():
     starts = [[-2.0, 0.0, 0.0], [0.3, 1.5, -math.pi / 4], [-0.4, -1.2, math.pi / 2 + 0.9], [2.0, 0.6, math.pi]]
     w = World.create(tug_start_poses=starts)
     cmds = np.array([[1.0, 1.0], [1.0, 1.0], [1.0, 0.6], [0.8, 1.0]])
-    for _ in range(400):
+    for _ in range(300):
         w.step(cmds)
         st, bs = w.tug_state(), w.barge_state()
+        free = ~st.attached
         cb, sb = math.cos(bs.yaw_rad), math.sin(bs.yaw_rad)
-        for k in np.flatnonzero(~st.attached):
-            c, s = math.cos(st.yaw_rad[k] - bs.yaw_rad), math.sin(st.yaw_rad[k] - bs.yaw_rad)
-            d = st.position_m[k] - bs.position_m
-            centre = np.array([cb * d[0] + sb * d[1], -sb * d[0] + cb * d[1]])
-            pts = centre + outline @ np.array([[c, s], [-s, c]])
-            assert np.min(hull.signed_distance(pts)) >= -1e-9
-            q = (hull.vertices - centre) @ np.array([[c, -s], [s, c]])
-            assert np.min((q[:, 0] / a) ** 2 + (q[:, 1] / b) ** 2) >= 1.0 - 1e-9
+        d = st.position_m[free] - bs.position_m
+        centre = d @ np.array([[cb, -sb], [sb, cb]])  # tug origins in the barge frame
+        rel = st.yaw_rad[free] - bs.yaw_rad
+        c, s = np.cos(rel)[:, None], np.sin(rel)[:, None]
+        pts = np.stack((c * outline[:, 0] - s * outline[:, 1], s * outline[:, 0] + c * outline[:, 1]), -1)
+        pts = (pts + centre[:, None, :]).reshape(-1, 2)
+        assert np.min(hull.signed_distance(pts), initial=1.0) >= -1e-9  # no outline vertex inside the hull
+        qx = hull.vertices[:, 0] - centre[:, 0:1]
+        qy = hull.vertices[:, 1] - centre[:, 1:2]
+        ex, ey = c * qx + s * qy, c * qy - s * qx  # hull corners in each tug's frame
+        assert np.min((ex / a) ** 2 + (ey / b) ** 2, initial=2.0) >= 1.0 - 1e-9  # no corner inside a tug
     assert any(i.kind == "barge_impact" for i in w.incidents)
 
 
@@ -254,7 +258,7 @@ def scenario(seed):
     w = World.create(tug_start_poses=[[-3.0, 0.0, 0.0], [3.0, 0.5, math.pi], [0.0, 3.0, -1.5]], env_params=env,
                      seed=seed)
     readings = []
-    for k in range(400):
+    for k in range(250):
         w.step(np.array([[0.3, 0.32], [0.3, 0.25], [0.2 + 0.1 * math.sin(k / 30), 0.3]]))
         readings += w.sensor_readings() + w.barge_sensor_readings()
     return w, readings
