@@ -311,3 +311,23 @@ def test_spec_validation_names_the_field():
         WorldSpec(tug_start_poses=(), seed=-1)
     with pytest.raises(ValueError, match="tug_start_poses"):
         WorldSpec(tug_start_poses=((0.0, float("nan"), 0.0),))
+
+
+def test_composite_coriolis_does_no_work_with_asymmetric_attachments():
+    # the general Kirchhoff form C(nu) nu = [-r h2, r h1, u h2 - v h1], h = M nu, with a full symmetric M
+    from sitl.barge import Composite
+
+    comp = Composite(no_damping(BARGE_P), no_damping(TUG))
+    comp.set_attached(np.array([[-1.25, 0.2, 0.3], [0.4, 0.6, -1.7]]))
+    m = comp.mass_matrix
+    assert abs(m[0, 1]) > 0.01 and abs(m[0, 2]) > 0.01  # really coupled
+    s = np.array([0.0, 0.0, 0.0, 0.3, -0.1, 0.4])
+    e0 = 0.5 * s[3:] @ m @ s[3:]
+    for _ in range(300):
+        s = comp.rk4(s, np.zeros(3), np.zeros(2), 0.02)
+    assert 0.5 * s[3:] @ m @ s[3:] == pytest.approx(e0, rel=1e-8)
+    # and the generalized momentum, expressed in the world frame, is constant (no external force)
+    h = m @ s[3:]
+    c, sn = math.cos(s[2]), math.sin(s[2])
+    h0 = m @ np.array([0.3, -0.1, 0.4])
+    np.testing.assert_allclose((c * h[0] - sn * h[1], sn * h[0] + c * h[1]), h0[:2], rtol=1e-8, atol=1e-12)
