@@ -38,9 +38,11 @@ PHYSICS_HZ = 100.0
 
 
 def _poses(n: int) -> list[tuple[float, float, float]]:
-    radius = max(4.0, 0.8 * n / (2 * math.pi))
-    return [(radius * math.cos(2 * math.pi * i / n), radius * math.sin(2 * math.pi * i / n),
-             2 * math.pi * i / n + math.pi) for i in range(n)]
+    """A ring around the barge, every tug facing outward: driven ahead, nobody ever touches anybody,
+    so the world's contact handling costs the same in both measurements."""
+    radius = max(3.0, 0.8 * n / (2 * math.pi))
+    return [(radius * math.cos(2 * math.pi * i / n), radius * math.sin(2 * math.pi * i / n), 2 * math.pi * i / n)
+            for i in range(n)]
 
 
 def _baseline_s() -> float:
@@ -62,7 +64,7 @@ def _median_batches(fn, batches: int) -> float:
 
 def world_step_cost(n: int, steps: int, batches: int) -> float:
     world = World.create(tug_start_poses=_poses(n), barge_start_pose=(0.0, 0.0, 0.0), seed=1, physics_hz=PHYSICS_HZ)
-    cmd = np.full((n, 2), 0.2)
+    cmd = np.full((n, 2), 0.05)  # about the thrust of 0.1 m/s ahead
 
     def batch() -> None:
         for _ in range(steps):
@@ -84,8 +86,13 @@ def sitl_step_cost(n: int, steps: int, batches: int) -> tuple[float, int]:
         sim.step()
     for i, ap in enumerate(sim.autopilots[:n]):
         assert ap.set_mode(Mode.GUIDED) and ap.arm(force=True), i
-    setpoints = [bytes(c.set_position_target_local_ned_encode(0, i + 1, 1, 1, 2535, 0, 0, 0, 0.1, 0.1, 0, 0, 0, 0,
-                                                              0.78, 0).pack(c)) for i, c in enumerate(clients)]
+    # outward at 0.1 m/s (NED velocity of the ENU bearing), velocity only: the daemon's usual setpoint
+    setpoints = []
+    for i, c in enumerate(clients):
+        bearing = 2 * math.pi * i / n
+        vn, ve = 0.1 * math.sin(bearing), 0.1 * math.cos(bearing)
+        setpoints.append(bytes(c.set_position_target_local_ned_encode(0, i + 1, 1, 1, 3559, 0, 0, 0, vn, ve, 0,
+                                                                      0, 0, 0, 0, 0).pack(c)))
     every = round(PHYSICS_HZ / 10.0)
     sent = [0]
 

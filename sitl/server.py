@@ -16,6 +16,7 @@ SIGINT and SIGTERM stop the loop; sockets are closed and per-vehicle counters pr
 
 from __future__ import annotations
 
+import selectors
 import signal
 import socket
 import sys
@@ -68,6 +69,7 @@ class Server:
         self.out = out
         self.stopping = False
         self.socks: list[socket.socket] = []
+        self._selector = selectors.DefaultSelector()
         try:
             for ep in endpoints:
                 sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -78,6 +80,7 @@ class Server:
                     raise OSError(err.errno, f"{ep.name}: cannot bind UDP {ep.host}:{ep.port}: {err.strerror}") from None
                 sock.setblocking(False)
                 self.socks.append(sock)
+                self._selector.register(sock, selectors.EVENT_READ, ep.index)
         except OSError:
             self.close()
             raise
@@ -101,7 +104,9 @@ class Server:
 
     def _drain(self) -> None:
         sim = self.sim
-        for i, sock in enumerate(self.socks):
+        # one epoll/select call per step instead of a failing recvfrom per socket (matters at 50+ tugs)
+        for key, _events in self._selector.select(0):
+            i, sock = key.data, key.fileobj
             while True:
                 try:
                     data, addr = sock.recvfrom(65535)
@@ -157,5 +162,7 @@ class Server:
 
     def close(self) -> None:
         for sock in self.socks:
+            self._selector.unregister(sock)
             sock.close()
         self.socks = []
+        self._selector.close()
