@@ -20,6 +20,7 @@ from tugswarm.record import (
     MavlinkIn,
     MavlinkOut,
     MissionLogWriter,
+    ShellOut,
     TickIn,
     ZenohIn,
     read_mission_log,
@@ -128,6 +129,18 @@ def test_a_missing_or_extra_output_and_a_changed_frame_diverge(run_dir: Path, tm
         result = replay_log(path)
         assert result.divergence is not None, name
         assert result.divergence.t == records[first_tx].t, name
+
+
+def test_frames_the_shell_sent_itself_are_kept_but_not_compared(run_dir: Path, tmp_path: Path) -> None:
+    from pymavlink.dialects.v20 import ardupilotmega as ml
+
+    mav = ml.MAVLink(None, srcSystem=1, srcComponent=191)
+    hold = bytes(mav.command_long_encode(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0).pack(mav))
+    src = run_dir / "tugs" / "tug1" / "mission.mcap"
+    _rewrite(src, tmp_path / "m.mcap", lambda recs: [*recs, ShellOut(recs[-1].t, hold)])
+    result = replay_log(tmp_path / "m.mcap")
+    assert result.identical and result.shell_frames == 1
+    assert read_mission_log(tmp_path / "m.mcap")[1][-1] == ShellOut(result.t_last, hold)
 
 
 def test_replay_uses_the_logged_config(run_dir: Path, tmp_path: Path) -> None:

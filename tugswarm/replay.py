@@ -27,7 +27,7 @@ from typing import Any
 
 from tugswarm.record.mcaplog import LogHeader
 from tugswarm.record.mcapreader import CorruptLogError, MissionLogReader
-from tugswarm.record.records import INBOUND_TYPES, CoreError, Inbound, LogRecord, Outbound, describe
+from tugswarm.record.records import INBOUND_TYPES, CoreError, Inbound, LogRecord, Outbound, ShellOut, describe
 
 __all__ = ["main", "replay_log", "find_logs", "TugReplay", "Divergence", "Group"]
 
@@ -87,6 +87,8 @@ class TugReplay:
     setup_error: str | None = None
     """The log could not be replayed at all (its config does not load in this version)."""
     notes: list[str] = field(default_factory=list)
+    shell_frames: int = 0
+    """Frames the shell sent outside the pump (``shell/mavlink/tx``), not compared."""
 
     @property
     def identical(self) -> bool:
@@ -133,6 +135,8 @@ def _groups(reader: MissionLogReader, result: TugReplay) -> Iterator[Group]:
             result.inputs += 1
             result.t_first = record.t if result.t_first is None else result.t_first
             result.t_last = record.t
+        elif isinstance(record, ShellOut):
+            result.shell_frames += 1  # sent by the shell itself, not by the core: nothing to compare
         elif current is None:
             result.notes.append(f"{describe(record)} logged before any input (ignored)")
         else:

@@ -27,6 +27,7 @@ from tugswarm.record import (
     MavlinkOut,
     MissionLogReader,
     MissionLogWriter,
+    ShellOut,
     TickIn,
     ZenohIn,
     ZenohOut,
@@ -54,6 +55,7 @@ def _records(n_steps: int) -> list:
             out.append(ZenohIn(t + 0.02, "tugswarm/f/alive/tug/tug03", b"", "delete"))
             out.append(LogOut(t + 0.02, "warning", f"step {i}: ünïcode"))
     out.append(CoreError(20.0, "ZeroDivisionError: float division by zero"))
+    out.append(ShellOut(20.0, tx[0]))
     return out
 
 

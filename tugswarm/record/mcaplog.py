@@ -46,6 +46,7 @@ from tugswarm.record.records import (
     LogRecord,
     MavlinkIn,
     MavlinkOut,
+    ShellOut,
     TickIn,
     ZenohIn,
     ZenohOut,
@@ -121,7 +122,7 @@ def encode_message(record: LogRecord, tug_id: str) -> bytes:
     t = float(record.t)
     # The hot channels are spliced as text (3x faster than json.dumps; a finite float's repr is
     # exactly what json writes, and _ns() has already refused non-finite times).
-    if isinstance(record, MavlinkIn | MavlinkOut):
+    if isinstance(record, MavlinkIn | MavlinkOut | ShellOut):
         return f'{{"t":{t!r},"data":"{_b64(record.data)}"}}'.encode()
     if isinstance(record, TickIn):
         return f'{{"t":{t!r}}}'.encode()
@@ -173,6 +174,8 @@ def decode_message(topic: str, data: bytes) -> LogRecord:
         return LogOut(t, _LEVEL_NAMES.get(body["level"], "unknown"), body["message"])
     if topic == "core/error":
         return CoreError(t, body["error"])
+    if topic == "shell/mavlink/tx":
+        return ShellOut(t, base64.b64decode(body["data"], validate=True))
     raise ValueError(f"unknown channel topic {topic!r}")
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from tugswarm.record.mcaplog import LogHeader, MissionLogWriter
-from tugswarm.record.records import CoreError, Inbound, MavlinkIn, MavlinkOut
+from tugswarm.record.records import CoreError, Inbound, MavlinkIn, MavlinkOut, ShellOut
 from tugswarm.record.tlog import TlogWriter
 
 if TYPE_CHECKING:
@@ -89,6 +89,18 @@ class MissionRecorder:
     def error(self, record: Inbound, exc: BaseException) -> None:
         """Record that the core raised on ``record`` (the shell then stops, house rule 8)."""
         self.log.write(CoreError(record.t, f"{type(exc).__name__}: {exc}"))
+        self.flush()
+
+    def shell_tx(self, t: float, data: bytes) -> None:
+        """Record MAVLink bytes the shell sends itself, outside the pump (HOLD on SIGTERM, ...).
+
+        They go to the tlog and to the mission log's ``shell/mavlink/tx`` channel, which replay does
+        not compare (the core did not produce them). Encode them with a session of your own, not
+        with the pump's `TugCodecs`, whose sequence numbers the replay must reproduce.
+        """
+        self.log.write(ShellOut(t, data))
+        if self.tlog is not None:
+            self.tlog.write_tx(t, data)
         self.flush()
 
     def flush(self) -> None:

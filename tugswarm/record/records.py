@@ -29,6 +29,7 @@ __all__ = [
     "CoreOut",
     "LogOut",
     "CoreError",
+    "ShellOut",
     "Inbound",
     "Outbound",
     "LogRecord",
@@ -127,6 +128,19 @@ class LogOut:
 
 
 @dataclass(frozen=True, slots=True)
+class ShellOut:
+    """MAVLink bytes the *shell* sent on its own, outside the pump (e.g. HOLD on SIGTERM).
+
+    Logged so the mission log holds every byte sent; not a core output, so replay does not compare it.
+    """
+
+    t: float
+    data: bytes
+
+    channel = "shell/mavlink/tx"
+
+
+@dataclass(frozen=True, slots=True)
 class CoreError:
     """The core raised while handling the inbound record before this one (a bug; the shell stops)."""
 
@@ -143,7 +157,7 @@ Inbound = MavlinkIn | ZenohIn | TickIn
 Outbound = MavlinkOut | ZenohOut | CoreOut | LogOut
 """Everything one inbound record can produce."""
 
-LogRecord = Inbound | Outbound | CoreError
+LogRecord = Inbound | Outbound | CoreError | ShellOut
 """Everything a mission log holds."""
 
 INBOUND_TYPES = (MavlinkIn, ZenohIn, TickIn)
@@ -156,7 +170,7 @@ def _bytes_summary(data: bytes, limit: int = 24) -> str:
 
 def describe(record: LogRecord) -> str:
     """A one-line human description of a record (for divergence reports)."""
-    if isinstance(record, MavlinkIn | MavlinkOut):
+    if isinstance(record, MavlinkIn | MavlinkOut | ShellOut):
         return f"{record.channel} t={record.t!r} {_bytes_summary(record.data)}"
     if isinstance(record, ZenohIn) and record.kind != "put":
         return f"{record.channel} t={record.t!r} {record.kind} key={record.key}"

@@ -81,8 +81,9 @@ CHANNELS: dict[str, str] = {
     "core/out": "tugswarm.CoreOutput",
     "log": "foxglove.Log",
     "core/error": "tugswarm.CoreError",
+    "shell/mavlink/tx": "tugswarm.MavlinkBytes",
 }
-"""Topic -> schema name, in registration order (channel ids 1..8 in every log)."""
+"""Topic -> schema name, in registration order (channel ids 1..9 in every log)."""
 
 LOG_LEVELS: dict[str, int] = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
 """Our level names -> foxglove.Log level numbers."""
