@@ -283,13 +283,12 @@ class CaptureLaw:
         ascent = sigma * np.minimum(to_vertex, to_block)
         if self.ascent_height is not None:  # far away: straight in; the ascent starts near the lane
             ascent = np.where(e > self.ascent_height * lane, 0.0, ascent)
-        # blocked: nearest free end I can verify, else counter-clockwise. Verified: every robot that could
-        # block that point is within my range. Its projection lies in the blocked arc around the point, its
-        # centre within rho + (claim height x verify_slack) of it; the farthest such centre is at the far
-        # end of that arc (triangle inequality, exact for the worst direction).
-        reach = params.neighbour_range - rho - self.verify_slack * claim
-        ok_r = self._sees(hull, p, s + x_right, +1, landing, reach)
-        ok_l = self._sees(hull, p, s + x_left, -1, landing, reach)
+        # blocked: nearest free end I can verify (every robot that could block it is within my range; see
+        # _sees), else counter-clockwise.
+        height = self.verify_slack * claim
+        reach = params.neighbour_range
+        ok_r = self._sees(hull, p, normal, sd, x_right, s, +1, landing, rho, height, reach)
+        ok_l = self._sees(hull, p, normal, sd, x_left, s, -1, landing, rho, height, reach)
         go_r = ok_r & (~ok_l | (x_right <= -x_left))
         unseen = np.inf if self.ccw_when_unverified else np.where(x_right <= -x_left, x_right, x_left)
         escape = np.where(go_r, x_right, np.where(ok_l, x_left, unseen))
@@ -348,13 +347,31 @@ class CaptureLaw:
         return u
 
     @staticmethod
-    def _sees(hull: Hull, p: NDArray[np.float64], s_point: NDArray[np.float64], direction: int,
-              landing: float, reach: float) -> NDArray[np.bool_]:
-        """True where every potential blocker of the boundary point at ``s_point`` is within ``reach`` of ``p``."""
-        point, edge, offset = boundary_at(hull, s_point)
+    def _sees(hull: Hull, p: NDArray[np.float64], normal: NDArray[np.float64], sd: NDArray[np.float64],
+              x: NDArray[np.float64], s: NDArray[np.float64], direction: int, landing: float, rho: float,
+              height: float, reach: float) -> NDArray[np.bool_]:
+        """True where every potential blocker of the boundary point at arc offset ``x`` is within ``reach``.
+
+        A blocker's projection lies within the blocked arc around that point, so at most ``X = |x| +
+        extent`` of arc away, and its centre ``rho .. rho + height`` above the hull. Unrolling the offset
+        curve through the robot (length ``X + sd Theta``, ``Theta`` the turning of the normal on the way)
+        gives ``d <= sqrt((X + sd Theta)^2 + (sd - h)^2)``, which only shrinks as the robot travels along
+        its lane towards the point: once verified, a point stays verified (docs/capture.md).
+        """
+        point, edge, offset = boundary_at(hull, s + x)
         ahead, behind = blocked_half_widths(hull, edge, offset, point, landing)
-        far, _, _ = boundary_at(hull, s_point + (ahead if direction > 0 else -behind))
-        return np.hypot(p[:, 0] - far[:, 0], p[:, 1] - far[:, 1]) <= reach
+        extent = ahead if direction > 0 else behind
+        _, k_far, off_far = boundary_at(hull, s + x + direction * extent)
+        kk = len(hull.vertices)
+        if direction < 0:  # walking clockwise onto a vertex, the far side is the previous edge
+            k_far = np.where(off_far <= 0.0, (k_far - 1) % kk, k_far)
+        n_far = hull.normals[k_far]
+        turn = np.arctan2(normal[:, 0] * n_far[:, 1] - normal[:, 1] * n_far[:, 0],
+                          normal[:, 0] * n_far[:, 0] + normal[:, 1] * n_far[:, 1])
+        theta = np.mod(direction * turn, 2.0 * np.pi)
+        along = np.abs(x) + extent + np.maximum(sd, 0.0) * theta
+        drop = np.maximum(np.abs(sd - rho), np.abs(sd - rho - height))
+        return along * along + drop * drop <= reach * reach
 
     def _filter(self, u: NDArray[np.float64], ci: NDArray[np.int64], ca: NDArray[np.float64],
                 cb: NDArray[np.float64], n: int) -> NDArray[np.float64]:
