@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 from sitl.server import Endpoint, Server
 from sitl.sim import Sim, SimOptions
@@ -37,6 +38,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--param", type=_parse_param, action="append", default=[], metavar="NAME=VALUE",
                         help="ArduPilot parameter for every tug autopilot (repeatable)")
     parser.add_argument("--status", type=float, default=0.0, metavar="S", help="print sim time every S sim seconds")
+    parser.add_argument("--zenoh", action="store_true",
+                        help="publish the sim clock and ground truth on the fleet's zenoh (sitl/fleet_bus.py)")
+    parser.add_argument("--truth-out", metavar="FILE", default=None,
+                        help="write the incident record (JSON: incidents, attached, t) here at exit")
     args = parser.parse_args(argv)
     if args.speed < 0:
         parser.error("--speed: must be >= 0")
@@ -63,6 +68,17 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    bus = None
+    if args.zenoh:
+        from sitl.fleet_bus import FleetBus
+
+        try:
+            bus = FleetBus(cfg, sim)
+        except Exception as err:  # zenoh.ZError: a port in use, or no router to connect to
+            print(f"error: zenoh: {err}", file=sys.stderr)
+            server.close()
+            return 2
+        server.on_clock = bus.on_clock
     server.install_signal_handlers()
     server.print_banner()
     try:
@@ -70,6 +86,14 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         print(f"stopped at sim t={sim.t:.2f} s\n{server.counters_report()}", flush=True)
         server.close()
+        if bus is not None:
+            bus.close()
+        if args.truth_out:
+            import json
+
+            from sitl.fleet_bus import incident_record
+
+            Path(args.truth_out).write_text(json.dumps(incident_record(sim, [t.id for t in cfg.tugs]), indent=1))
     return 0
 
 

@@ -1,0 +1,89 @@
+"""The SITL on the fleet's zenoh: the sim clock and the ground truth (``python -m sitl CONFIG --zenoh``).
+
+IMPURE (a zenoh session). Publishes, on the fleet's key space (docs/architecture.md):
+
+- ``tugswarm/<fleet>/clock``: `SimClock` (sim time, speed factor) at the server's clock rate, so
+  daemons started with ``--clock sim`` run on the simulator's time (the server calls `on_clock`);
+- ``tugswarm/<fleet>/sitl/truth``: `SitlTruth` (barge and tug poses, attached flags, incident count)
+  at ``truth_hz`` of sim time, for live status and end-to-end tests;
+- a liveliness token ``tugswarm/<fleet>/alive/sitl/sitl``.
+
+The session follows the fleet's topology (`tugswarm.zenoh_plan`, role ``sitl``): multicast scouting
+off, explicit endpoints. `incident_record` is the full incident list for a file at exit.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from tugswarm.codec import payloads
+from tugswarm.core.messages import SimClock, SitlTruth, TruthTug
+from tugswarm.transport.zenoh_bus import ZenohBus
+from tugswarm.zenoh_plan import plan
+
+__all__ = ["FleetBus", "incident_record"]
+
+
+class FleetBus:
+    """Publishes the sim clock and the ground truth of ``sim`` (a `sitl.sim.Sim`).
+
+    Raises:
+        zenoh.ZError: the session cannot be opened (a port in use, no router in a star).
+    """
+
+    def __init__(self, config: Any, sim: Any, *, truth_hz: float = 5.0, retry_s: float = 10.0) -> None:
+        p = plan(config, "sitl")
+        self.sim = sim
+        self.ids = [t.id for t in config.tugs]
+        self.fleet = config.fleet.name
+        self.bus = ZenohBus.open(p.mode, p.listen, p.connect, p.lease_ms, retry_s=retry_s)
+        self.plan = p
+        self._clock_key = payloads.clock_key(self.fleet)
+        self._truth_key = payloads.truth_key(self.fleet)
+        self.bus.declare_publisher(self._clock_key, "sim-clock")
+        self.bus.declare_publisher(self._truth_key, "sitl-truth")
+        self.bus.declare_token(payloads.alive_key(self.fleet, "sitl", "sitl"))
+        self._truth_period = 1.0 / truth_hz
+        self._next_truth = -math.inf
+        self._seq = {"clock": 0, "truth": 0}
+
+    def on_clock(self, sim_t: float, speed: float) -> None:
+        """The server's clock hook: publish the clock, and the truth when due."""
+        self._seq["clock"] += 1
+        self.bus.put(self._clock_key, payloads.encode(SimClock(seq=self._seq["clock"], sim_time_s=sim_t,
+                                                               speed_factor=speed)))
+        if sim_t >= self._next_truth:
+            self._next_truth = sim_t + self._truth_period
+            self.bus.put(self._truth_key, payloads.encode(self.truth()))
+
+    def truth(self) -> SitlTruth:
+        """The world's ground truth now."""
+        world = self.sim.world
+        ts, b = world.tug_state(), world.barge_state()
+        self._seq["truth"] += 1
+        tugs = tuple(
+            TruthTug(tug_id=tug_id, x_m=float(ts.position_m[i, 0]), y_m=float(ts.position_m[i, 1]),
+                     yaw_rad=float(ts.yaw_rad[i]), vx_mps=float(ts.velocity_world_mps[i, 0]),
+                     vy_mps=float(ts.velocity_world_mps[i, 1]), attached=bool(ts.attached[i]))
+            for i, tug_id in enumerate(self.ids)
+        )
+        return SitlTruth(seq=self._seq["truth"], t=float(world.t), barge_x_m=float(b.position_m[0]),
+                         barge_y_m=float(b.position_m[1]), barge_yaw_rad=float(b.yaw_rad),
+                         barge_vx_mps=float(b.velocity_world_mps[0]), barge_vy_mps=float(b.velocity_world_mps[1]),
+                         barge_yaw_rate_radps=float(b.body_velocity[2]), incidents=len(world.incidents), tugs=tugs)
+
+    def close(self) -> None:
+        """Close the session (idempotent)."""
+        self.bus.close()
+
+
+def incident_record(sim: Any, tug_ids: list[str]) -> dict[str, Any]:
+    """The run's outcome from the simulator's own record (JSON-ready): incidents, attachment, time."""
+    world = sim.world
+    return {
+        "t": float(world.t),
+        "attached": {tug_id: bool(a) for tug_id, a in zip(tug_ids, world.attached, strict=True)},
+        "incidents": [{"t": float(i.t), "kind": i.kind, "who": [tug_ids[k] for k in i.who], "severity": float(i.severity)}
+                      for i in world.incidents],
+    }
