@@ -190,6 +190,31 @@ def test_home_follows_a_drifting_disarmed_boat_but_the_ekf_origin_stays() -> Non
     assert link.got("LOCAL_POSITION_NED")[-1].x == pytest.approx(1.0, abs=1e-6)
 
 
+def test_guided_feedback_and_the_remaining_messages_decode() -> None:
+    link = Link().booted()
+    link.send("set_mode", 7, 1, Mode.GUIDED)  # a boat enters GUIDED in loiter, here (3, 4)
+    link.clear()
+    link.run(1.1)
+    target = link.got("POSITION_TARGET_GLOBAL_INT")[-1]
+    assert (target.lat_int, target.lon_int, target.coordinate_frame, target.type_mask) == (*_latlon_e7(3.0, 4.0), 0,
+                                                                                        0xFDF8)
+    nav = link.got("NAV_CONTROLLER_OUTPUT")[-1]
+    assert (nav.wp_dist, nav.nav_bearing) == (0, 0)  # at the loiter point, heading north
+    link.send("set_position_target_global_int", 0, 7, 1, 5, 3580, *_latlon_e7(3.0, 4.0), 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    link.run(0.1)  # a position target where the boat already is: reached at once
+    assert [m.seq for m in link.got("MISSION_ITEM_REACHED")] == [0]
+    _long(link, 512, 245)
+    link.send("timesync", 0, 12345)
+    link.send("mission_request", 7, 1, 0, 0)
+    link.run(0.1)
+    assert link.got("EXTENDED_SYS_STATE")[-1].landed_state == 0
+    sync = link.got("TIMESYNC")[-1]
+    assert sync.ts1 == 12345 and 0 < link.t * 1e9 - sync.tc1 <= 0.2e9  # our sim time when it answered
+    item = link.got("MISSION_ITEM")[-1]
+    assert (item.seq, item.x, item.y) == (0, pytest.approx(_latlon_e7(3.0, 4.0)[0] * 1e-7),
+                                          pytest.approx(_latlon_e7(3.0, 4.0)[1] * 1e-7))
+
+
 # ------------------------------------------------------------------ streams
 def test_request_data_stream_and_message_interval_change_rates() -> None:
     link = Link().booted()
