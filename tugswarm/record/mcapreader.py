@@ -161,7 +161,8 @@ class MissionLogReader:
             op = data[pos]
             (length,) = _U64.unpack_from(data, pos + 1)
             if pos + 9 + length > end:
-                raise self._fail(pos, f"a record (opcode 0x{op:02x}) claims {length} bytes, {end - pos - 9} remain",
+                name = _OP_NAMES.get(op, f"opcode 0x{op:02x}")
+                raise self._fail(pos, f"a {name} record claims {length} bytes, {end - pos - 9} remain",
                                  truncated=length < 2**32)
             body = data[pos + 9 : pos + 9 + length]
             if op == _OP_DATA_END:
