@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tugswarm.core.control import ControlParams, body_frame, boat_command, compute, field_velocity, law_velocity
+from tugswarm.core.control import ControlParams, body_frame, boat_command, compute, docking_limit, field_velocity, law_velocity
 from tugswarm.core.estimator import BargeEstimate, OwnEstimate
 from tugswarm.core.field import potential
 from tugswarm.core.geometry import Hull
@@ -160,3 +160,49 @@ def test_neighbour_changes_the_field_only_within_range() -> None:
 
 def test_hull_type_is_the_config_hull() -> None:
     assert isinstance(HULL, Hull)
+
+
+class _Recorder:
+    """A batched law that records what it was given (the law interface, not a stand-in for a real law)."""
+
+    name = "recorder"
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def velocities(self, positions, attached, hull, params, groups=None):  # noqa: ANN001, ANN201
+        self.calls.append((positions.copy(), attached.copy()))
+        return np.tile([0.1, 0.0], (len(positions), 1))
+
+
+def test_other_laws_get_the_own_tug_first_and_the_neighbours_attached_flags() -> None:
+    law = _Recorder()
+    barge = _barge(1.0, 0.0, math.pi / 2)
+    out = compute(_own(1.0, 3.0), barge, np.array([[2.0, 3.0], [0.0, 3.0]]), HULL, FIELD, law, PARAMS,
+                  np.array([True, False]))
+    positions, attached = law.calls[-1]
+    np.testing.assert_allclose(positions, [[3.0, 0.0], [3.0, -1.0], [3.0, 1.0]], atol=1e-12)  # barge frame
+    assert attached.tolist() == [False, True, False]
+    np.testing.assert_allclose(out.field_velocity_mps, [0.0, 0.1], atol=1e-12)  # rotated back to the world
+
+
+def test_docking_limit_caps_only_the_approach_component() -> None:
+    params = ControlParams(vmax_mps=1.0, approach_decel_mps2=0.05, dock_speed_mps=0.05)
+    r = np.array([0.0, 0.35 + 0.25 + 0.1])  # 0.1 m above the long side (normal +y)
+    capped = docking_limit(np.array([0.2, -0.5]), r, HULL, 0.25, params)
+    assert capped[1] == pytest.approx(-(math.sqrt(2 * 0.05 * 0.1) + 0.05))
+    assert capped[0] == pytest.approx(0.2)  # sliding along the hull untouched
+    away = np.array([0.0, 0.5])
+    np.testing.assert_array_equal(docking_limit(away, r, HULL, 0.25, params), away)
+    slow = np.array([0.0, -0.05])
+    np.testing.assert_array_equal(docking_limit(slow, r, HULL, 0.25, params), slow)
+    off = ControlParams(vmax_mps=1.0, approach_decel_mps2=None)
+    np.testing.assert_array_equal(docking_limit(np.array([0.2, -0.5]), r, HULL, 0.25, off), [0.2, -0.5])
+
+
+def test_the_paper_law_is_never_capped_by_the_docking_limit() -> None:
+    for y in (0.65, 0.8, 1.2, 2.0, 4.0):
+        p = np.array([0.3, y])
+        a, _, _ = field_velocity(p, np.zeros((0, 2)), _barge(), HULL, FIELD, LAW, PARAMS)
+        b, _, _ = field_velocity(p, np.zeros((0, 2)), _barge(), HULL, FIELD, LAW, ControlParams(vmax_mps=0.3, approach_decel_mps2=None))
+        np.testing.assert_array_equal(a, b)

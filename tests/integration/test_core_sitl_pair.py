@@ -139,3 +139,19 @@ def test_the_pair_is_deterministic() -> None:
         pair = _started(SitlPair(make_config()), after_s=3.0)
         logs.append(pair.log)
     assert logs[0] == logs[1] and len(logs[0]) > 100
+
+
+def test_with_the_capture_law_every_tug_docks_in_the_sitl_without_incident() -> None:
+    # The end-to-end criterion, in memory: every tug attached (the SITL's magnet), no incident.
+    # The docking limit (control.py, step 4) is what keeps the boats from hitting the barge here.
+    pair = SitlPair(make_config(controller__law="capture"))
+    pair.run(2.0)
+    pair.start()
+    for _ in range(12):
+        pair.run(5.0)
+        if all(pair.sim.world.attached):
+            break
+    assert all(pair.sim.world.attached), [pair.clearance(i) for i in pair.ids]
+    assert pair.sim.world.incidents == []
+    assert all(pair.cores[i].phase is Phase.ATTACHED and pair.cores[i].reason == "attached (sensor)" for i in pair.ids)
+    assert all(int(pair.autopilot(i).mode) == HOLD for i in pair.ids)

@@ -12,7 +12,14 @@ The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b`
    drifting or towed barge is not, and without the feed-forward the field would chase it with a
    lag proportional to its speed (the field is a position law in the barge frame, so ``dr/dt = u``
    holds only if the tug also moves with the frame).
-4. Speed limit: ``|v| <= vmax`` (scaled, direction kept).
+4. Docking and speed limits. The approach speed towards the hull (the body-frame velocity's
+   component against the outward normal) is capped at ``sqrt(2 a e) + v_dock``, ``e`` the hull
+   clearance: a boat is not an integrator, it needs room to stop (ArduPilot's speed loop is slewed
+   by ATC_DECEL_MAX, the hull has momentum), and a law that commands full speed until contact makes
+   it hit the barge (seen in the SITL: 0.3 m/s impacts) instead of docking at ``v_dock``, below the
+   magnet's capture speed. Only the normal component is cut; sliding along the hull is untouched.
+   The paper's law is far below the cap (its speed is proportional to ``e``). Then ``|v| <= vmax``
+   (scaled, direction kept).
 5. What the boat can do. ArduPilot Rover does not track a 2-D velocity: it turns a velocity target
    into a *heading* and a *forward speed* (reference §2.3), and a boat moves along its heading.
    So the field velocity ``v`` becomes:
@@ -57,7 +64,16 @@ from tugswarm.core.frames import rotate
 from tugswarm.core.geometry import Hull
 from tugswarm.core.laws import ControlLaw, PaperLaw
 
-__all__ = ["ControlParams", "ControlOutput", "body_frame", "law_velocity", "field_velocity", "boat_command", "compute"]
+__all__ = [
+    "ControlParams",
+    "ControlOutput",
+    "body_frame",
+    "law_velocity",
+    "docking_limit",
+    "field_velocity",
+    "boat_command",
+    "compute",
+]
 
 _ZERO_SPEED_MPS = 1e-4
 """Below this the speed is sent as zero: float32 on the wire gives a vector that small no reliable direction."""
@@ -75,12 +91,20 @@ class ControlParams:
     """Add the barge's velocity under the tug (module doc, step 3)."""
     always_send_yaw: bool = False
     """Put the explicit yaw on every setpoint (module doc: only safe if the codec handles Rover's vx < 0 reversal)."""
+    approach_decel_mps2: float | None = 0.05
+    """Deceleration the approach speed towards the hull is planned with (module doc, 4); None = no cap."""
+    dock_speed_mps: float = 0.05
+    """Approach speed allowed at contact (below the magnet's capture speed) [m/s]."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.vmax_mps) and self.vmax_mps > 0):
             raise ValueError(f"vmax_mps: must be > 0, got {self.vmax_mps!r}")
         if not (math.isfinite(self.heading_hold_speed_mps) and self.heading_hold_speed_mps >= 0):
             raise ValueError(f"heading_hold_speed_mps: must be >= 0, got {self.heading_hold_speed_mps!r}")
+        if self.approach_decel_mps2 is not None and not (math.isfinite(self.approach_decel_mps2) and self.approach_decel_mps2 > 0):
+            raise ValueError(f"approach_decel_mps2: must be > 0 or None, got {self.approach_decel_mps2!r}")
+        if not (math.isfinite(self.dock_speed_mps) and self.dock_speed_mps >= 0):
+            raise ValueError(f"dock_speed_mps: must be >= 0, got {self.dock_speed_mps!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,11 +134,15 @@ def body_frame(points_world: np.ndarray, barge: BargeEstimate) -> np.ndarray:
     return rotate(np.asarray(points_world, dtype=float) - barge.position_m, -barge.yaw_rad)
 
 
-def law_velocity(law: ControlLaw, r_i: np.ndarray, r_n: np.ndarray, hull: Hull, params: FieldParams) -> tuple[np.ndarray, float]:
+def law_velocity(
+    law: ControlLaw, r_i: np.ndarray, r_n: np.ndarray, hull: Hull, params: FieldParams, attached_n: np.ndarray | None = None
+) -> tuple[np.ndarray, float]:
     """Body-frame velocity of robot ``r_i`` with neighbours ``r_n`` (M, 2), and its potential.
 
     The paper's law is evaluated with the scalar field (exactly ``-k grad phi``, then the law's own
-    saturation); any other law through its batched `velocities`, own tug first.
+    saturation); any other law through its batched `velocities`, own tug first (row 0, never
+    attached), then the neighbours with ``attached_n`` (M,) (laws such as ``capture`` treat an
+    attached neighbour as one that holds still).
     """
     phi, grad = potential(r_i, r_n, hull, params)
     if isinstance(law, PaperLaw):
@@ -125,7 +153,10 @@ def law_velocity(law: ControlLaw, r_i: np.ndarray, r_n: np.ndarray, hull: Hull, 
             u = u * (limit / speed)
         return u, phi
     positions = np.vstack([r_i.reshape(1, 2), np.asarray(r_n, dtype=float).reshape(-1, 2)])
-    u = law.velocities(positions, np.zeros(len(positions), dtype=bool), hull, params)[0]
+    attached = np.zeros(len(positions), dtype=bool)
+    if attached_n is not None:
+        attached[1:] = attached_n
+    u = law.velocities(positions, attached, hull, params)[0]
     return np.asarray(u, dtype=float), phi
 
 
@@ -137,11 +168,13 @@ def field_velocity(
     field: FieldParams,
     law: ControlLaw,
     params: ControlParams,
+    neighbours_attached: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float, np.ndarray]:
     """The limited world-frame field velocity, the potential, and the tug's body-frame position."""
     r_i = body_frame(own_position_m, barge)
     r_n = body_frame(neighbours_m, barge) if len(neighbours_m) else np.zeros((0, 2))
-    u, phi = law_velocity(law, r_i, r_n, hull, field)
+    u, phi = law_velocity(law, r_i, r_n, hull, field, neighbours_attached)
+    u = docking_limit(u, r_i, hull, field.robot_radius, params)
     v = rotate(u, barge.yaw_rad)
     if params.barge_feedforward:
         d = np.asarray(own_position_m, dtype=float) - barge.position_m
@@ -150,6 +183,19 @@ def field_velocity(
     if speed > params.vmax_mps:
         v = v * (params.vmax_mps / speed)
     return v, phi, r_i
+
+
+def docking_limit(u: np.ndarray, r_i: np.ndarray, hull: Hull, robot_radius: float, params: ControlParams) -> np.ndarray:
+    """Cap the approach speed towards the hull (body frame) so the boat can still stop (module doc, 4)."""
+    if params.approach_decel_mps2 is None:
+        return u
+    e = max(float(hull.signed_distance(r_i)) - robot_radius, 0.0)
+    n = hull.outward_normal(r_i)
+    approach = -(float(u[0]) * float(n[0]) + float(u[1]) * float(n[1]))
+    cap = math.sqrt(2.0 * params.approach_decel_mps2 * e) + params.dock_speed_mps
+    if approach <= cap:
+        return u
+    return u + (approach - cap) * n  # remove the excess along the normal; the tangential part is kept
 
 
 def boat_command(v: np.ndarray, current_yaw_rad: float, params: ControlParams) -> tuple[float, float]:
@@ -170,6 +216,7 @@ def compute(
     field: FieldParams,
     law: ControlLaw,
     params: ControlParams,
+    neighbours_attached: np.ndarray | None = None,
 ) -> ControlOutput:
     """Evaluate the field for ``own`` and turn it into a boat command.
 
@@ -182,7 +229,7 @@ def compute(
         zero = np.zeros(2)
         return ControlOutput(velocity_mps=zero, speed_mps=0.0, yaw_rad=0.0, field_velocity_mps=zero, phi=math.nan,
                              body_position_m=zero, clearance_m=math.nan, neighbours_used=len(neighbours_m), valid=False)
-    v, phi, r_i = field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params)
+    v, phi, r_i = field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params, neighbours_attached)
     speed, yaw = boat_command(v, own.yaw_rad, params)
     cmd = np.array([speed * math.cos(yaw), speed * math.sin(yaw)])
     clearance = float(hull.signed_distance(r_i)) - field.robot_radius

@@ -212,6 +212,11 @@ class NeighbourTable:
                 ids.append(tug_id)
         return ids
 
+    def holds_still(self, tug_id: str) -> bool:
+        """True if the neighbour says it is attached, or is a silent one kept as a stationary obstacle."""
+        e = self._by_id[tug_id]
+        return e.attached or e.acknowledged
+
     def field_positions(self, t: float, own_position: np.ndarray, range_m: float) -> tuple[list[str], np.ndarray]:
         """World positions of the neighbours the field must see: the paper's sensing model.
 

@@ -265,8 +265,9 @@ class TugCore:
                 out.append(LogRecord(t=t, kind="neighbour", text=f"{tug_id} silent: kept as a stationary obstacle (operator resume)"))
         self.control = None
         if own is not None and barge is not None and own.heading_known:
-            _, positions = self.neighbours.field_positions(t, own.position_m, self.field.neighbour_range)
-            self.control = compute(own, barge, positions, self.hull, self.field, self.law, self.control_params)
+            ids, positions = self.neighbours.field_positions(t, own.position_m, self.field.neighbour_range)
+            attached = np.array([self.neighbours.holds_still(i) for i in ids], dtype=bool)
+            self.control = compute(own, barge, positions, self.hull, self.field, self.law, self.control_params, attached)
         link_ok = self._hb is not None and t - self._hb.t <= self.config.timeouts.link_s
         conditions = assess(self, t, own, link_ok)
         triggers = self._triggers(t, link_ok, conditions)
