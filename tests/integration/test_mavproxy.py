@@ -23,10 +23,9 @@ from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 
+import pexpect  # noqa: E402  (a test dependency in pyproject's [test] extra)
 import pymap3d  # noqa: E402
 import pytest  # noqa: E402
-
-pexpect = pytest.importorskip("pexpect") if "pytest" in sys.modules else __import__("pexpect")
 from pymavlink import mavutil  # noqa: E402
 
 pytestmark = pytest.mark.integration
