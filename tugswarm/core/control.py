@@ -189,13 +189,14 @@ def docking_limit(u: np.ndarray, r_i: np.ndarray, hull: Hull, robot_radius: floa
     """Cap the approach speed towards the hull (body frame) so the boat can still stop (module doc, 4)."""
     if params.approach_decel_mps2 is None:
         return u
-    e = max(float(hull.signed_distance(r_i)) - robot_radius, 0.0)
-    n = hull.outward_normal(r_i)
-    approach = -(float(u[0]) * float(n[0]) + float(u[1]) * float(n[1]))
+    bp = hull.closest_boundary_point(r_i)  # the scalar path: the batched outward_normal costs 40x more
+    e = max(bp.signed_distance - robot_radius, 0.0)
+    nx, ny = bp.normal
+    approach = -(float(u[0]) * nx + float(u[1]) * ny)
     cap = math.sqrt(2.0 * params.approach_decel_mps2 * e) + params.dock_speed_mps
     if approach <= cap:
         return u
-    return u + (approach - cap) * n  # remove the excess along the normal; the tangential part is kept
+    return u + (approach - cap) * np.array([nx, ny])  # remove the excess along the normal; keep the tangential part
 
 
 def boat_command(v: np.ndarray, current_yaw_rad: float, params: ControlParams) -> tuple[float, float]:
