@@ -64,3 +64,10 @@ def test_text_table(capsys: pytest.CaptureFixture[str]) -> None:
 def test_unknown_law_is_a_config_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert main([FIG6, *SMALL, "--laws", "nope"]) == 2
     assert "unknown law 'nope'" in capsys.readouterr().err
+
+
+def test_check_phi_reports_monotonicity(capsys: pytest.CaptureFixture[str]) -> None:
+    (row,) = _rows(capsys, [FIG6, *SMALL, "--check-phi"])
+    assert 0 <= row["phi_monotone_trials"] <= 6
+    assert row["phi_total_fall"]["min"] > 0
+    assert row["phi_total_rise"]["min"] >= 0

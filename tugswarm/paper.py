@@ -23,12 +23,11 @@ from tugswarm.core.geometry import Hull
 from tugswarm.core.grasp import optimal_grasp
 from tugswarm.core.laws import make_law
 from tugswarm.core.swarm import SwarmResult, simulate
-from tugswarm.study import start_positions, swarm_params
+from tugswarm.study import PHI_RTOL, start_positions, swarm_params
 
 __all__ = ["FIGURES", "main", "run_figure", "summary"]
 
 FIGURES = {"fig6": "fig6.toml", "fig8": "fig8.toml"}
-_PHI_RTOL = 1e-12
 
 
 def _config_path(name: str) -> Path:
@@ -81,10 +80,10 @@ def summary(name: str, cfg: FleetConfig, result: SwarmResult, starts: np.ndarray
         "final_min_spacing_attached": float(d_final[np.ix_(att_idx, att_idx)].min()) if len(att_idx) > 1 else None,
         "dmin": fp.dmin,
         # rounding makes a flat sum wobble by ulps: a rise counts above 1e-12 relative to phi
-        "phi_monotone": bool(np.all(rises <= _PHI_RTOL * np.abs(phi[:-1]))),
-        "phi_rising_steps": int(np.sum(rises > _PHI_RTOL * np.abs(phi[:-1]))),
+        "phi_monotone": bool(np.all(rises <= PHI_RTOL * np.abs(phi[:-1]))),
+        "phi_rising_steps": int(np.sum(rises > PHI_RTOL * np.abs(phi[:-1]))),
         "phi_max_rise_per_step": float(max(rises.max(), 0.0)) if rises.size else 0.0,
-        "phi_total_rise": float(rises[rises > _PHI_RTOL * np.abs(phi[:-1])].sum()),
+        "phi_total_rise": float(rises[rises > PHI_RTOL * np.abs(phi[:-1])].sum()),
         "phi_initial": float(phi[0]),
         "phi_final": float(phi[-1]),
         "phi_at_35s": float(np.interp(35.0, result.t_s, phi)),

@@ -29,7 +29,10 @@ from tugswarm.core.grasp import optimal_grasp
 from tugswarm.core.laws import LAWS, make_law
 from tugswarm.core.swarm import SwarmParams, SwarmResult, random_starts, simulate
 
-__all__ = ["main", "run_study", "start_positions", "summarise", "swarm_params"]
+__all__ = ["PHI_RTOL", "main", "run_study", "start_positions", "summarise", "swarm_params"]
+
+PHI_RTOL = 1e-12
+"""A step raises ``sum phi`` only if it rises by more than this, relative (rounding makes a flat sum wobble)."""
 
 
 def swarm_params(cfg: FleetConfig, *, horizon_s: float | None = None, record_every: int | None = None,
@@ -109,6 +112,13 @@ def summarise(law: str, result: SwarmResult, starts: np.ndarray, cfg: FleetConfi
         "dt_s": sim.dt_s,
         "steps": int(result.steps),
     }
+    if sim.record_every == 1:  # every step recorded (--check-phi): is sum phi_i monotone in each trial?
+        phi = result.phi_sum
+        rises = np.diff(phi, axis=0)
+        rising = rises > PHI_RTOL * np.abs(phi[:-1])
+        row["phi_monotone_trials"] = int((~rising.any(axis=0)).sum())
+        row["phi_total_rise"] = _quantiles(np.where(rising, rises, 0.0).sum(axis=0))
+        row["phi_total_fall"] = _quantiles(phi[0] - phi[-1])
     if sim.speed_limit_mps is not None:
         dist = cfg.hull.distance(starts.reshape(-1, 2)).reshape(starts.shape[:2]) - cfg.field.robot_radius
         bound = np.maximum(dist - sim.capture_tolerance_m, 0.0).max(axis=1) / sim.speed_limit_mps
@@ -119,10 +129,13 @@ def summarise(law: str, result: SwarmResult, starts: np.ndarray, cfg: FleetConfi
 
 
 def run_study(cfg: FleetConfig, trials: int, seed: int, laws: list[str], *,
-              horizon_s: float | None = None) -> list[dict[str, Any]]:
-    """Run every law on the same ``trials`` random starts; one summary row per law (with wall time)."""
+              horizon_s: float | None = None, check_phi: bool = False) -> list[dict[str, Any]]:
+    """Run every law on the same ``trials`` random starts; one summary row per law (with wall time).
+
+    ``check_phi`` records ``sum phi_i`` at every step (about twice the cost) and adds its monotonicity.
+    """
     starts = start_positions(cfg, trials, seed)
-    sim = swarm_params(cfg, horizon_s=horizon_s)
+    sim = swarm_params(cfg, horizon_s=horizon_s, record_every=1 if check_phi else None)
     q_opt = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin).q
     digest = hashlib.sha256(np.ascontiguousarray(starts).tobytes()).hexdigest()[:16]  # same trials for every law
     rows = []
@@ -170,6 +183,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--horizon", type=float, default=None, help="override kinematic.horizon_s [s]")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config key, e.g. kinematic.robots=10 (repeatable)")
+    parser.add_argument("--check-phi", action="store_true",
+                        help="record sum phi every step and report its monotonicity (about 2x slower)")
     parser.add_argument("--json", action="store_true", help="print one JSON object per law")
     args = parser.parse_args(argv)
     try:
@@ -181,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.trials < 1:
             raise ConfigError(args.config, "--trials", f"must be >= 1, got {args.trials}")
         rows = run_study(cfg, args.trials, cfg.fleet.seed if args.seed is None else args.seed, laws,
-                         horizon_s=args.horizon)
+                         horizon_s=args.horizon, check_phi=args.check_phi)
     except ConfigError as err:
         print(f"tugswarm study: {err}", file=sys.stderr)
         return 2
