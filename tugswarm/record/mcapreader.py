@@ -4,9 +4,9 @@
 chunk's CRC, that message sequence numbers run 0, 1, 2, ... without a gap, and, once the data end is
 reached, the data-section CRC, the summary CRC in the footer and the closing magic. It yields records
 chunk by chunk, only after a chunk has checked out, and raises `CorruptLogError` (file, byte offset,
-reason) at the first problem, after everything intact before it. Exhaustively checked on a 25 kB log:
-every single-bit flip at every byte and every truncation point is reported, and no damaged record is
-ever yielded (docs/logs.md).
+reason) at the first problem, after everything intact before it. Exhaustively checked on a 26 kB log:
+bit 0 and bit 7 flipped at every byte, and every truncation point, are all reported, and no damaged
+record is ever yielded (docs/logs.md).
 
 Impure (reads files).
 """
