@@ -15,17 +15,29 @@ the numbers can be compared across machines (this one is 2 cores shared by sever
 
 Each is timed twice: wall time (``perf_counter``) and this thread's CPU time (``thread_time``). On
 a shared machine the wall-time tail is mostly time spent waiting for a CPU (the baseline's own p99
-shows how much); the CPU-time tail is what the core itself costs.
+shows how much); the CPU-time tail is what the core itself costs. Each figure printed is the median
+over ``--repeats`` runs of its per-run percentile (one run's p99 on a loaded machine is noisy).
+
+``--law`` picks the control law (default:
+the config's ``paper``); a law without a one-robot path (``laws.velocity_of_one``) is evaluated
+through its batch form with all 9 rows, which is what ``--law capture`` shows.
+
+BLAS threads: run daemons (and this bench) with ``OPENBLAS_NUM_THREADS=1``. The core's matrices are
+at most 6x6, far below any size where threads help, and on a machine with 20 daemons on 2 cores a
+BLAS thread pool per process only adds contention (and spinning) for nothing. The setting is
+printed with the results.
 
 Target (issue 4): cycle p99 <= 1 ms.
 
-Run: ``python bench/bench_core.py [--cycles N]``.
+Run: ``OPENBLAS_NUM_THREADS=1 python bench/bench_core.py [--cycles N] [--repeats R] [--law NAME]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -77,8 +89,8 @@ class _Timer:
         self.cpu.append(time.thread_time_ns() - self._c)
 
 
-def bench_period(cycles: int) -> tuple[_Timer, TugCore]:
-    cfg = make_config()  # neighbours need not be in the config: the core hears whoever publishes
+def bench_period(cycles: int, law: str = "paper") -> tuple[_Timer, TugCore]:
+    cfg = make_config(controller__law=law)  # neighbours need not be in the config: the core hears whoever publishes
     core = TugCore(cfg, "tug1")
     vehicle = ScriptedVehicle(cfg, *OWN_XY, yaw=-math.pi / 2)
     timer, discard = _Timer(), _Timer()
@@ -123,8 +135,12 @@ def _kernel(core: TugCore, t: float, ids: list[str]) -> None:
     barge.update_pose(t, np.zeros(2), 0.0, np.zeros(2), 0.0)
     o, b = own.estimate(t), barge.estimate(t)
     assert o is not None and b is not None
+    # Each neighbour predicted to t (constant velocity), with its attached flag as the tick passes
+    # it. Not `field_positions`: the kernel runs past the neighbours' last messages, which would
+    # make them stale (the period measurement covers the tick's own path).
     positions = np.array([table.get(i).track.position_at(t) for i in ids])
-    out = compute(o, b, positions, core.hull, core.field, core.law, core.control_params)
+    attached = np.array([table.holds_still(i) for i in ids], dtype=bool)
+    out = compute(o, b, positions, core.hull, core.field, core.law, core.control_params, attached)
     assert out.valid and out.neighbours_used == N_NEIGHBOURS
 
 
@@ -143,22 +159,37 @@ def bench_baseline(cycles: int) -> _Timer:
     return timer
 
 
+def _run(cycles: int, law: str) -> dict[str, _Timer]:
+    period, core = bench_period(cycles, law)
+    kernel = bench_kernel(core, cycles)
+    return {"baseline": bench_baseline(cycles), "kernel": kernel, "period": period}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cycles", type=int, default=2000)
+    parser.add_argument("--cycles", type=int, default=2000, help="cycles per measurement and repeat")
+    parser.add_argument("--repeats", type=int, default=5, help="runs; each figure is the median over runs")
+    parser.add_argument("--law", default="paper", help="control law ([controller] law)")
     args = parser.parse_args()
-    period, core = bench_period(args.cycles)
-    kernel = bench_kernel(core, args.cycles)
-    base = bench_baseline(args.cycles)
-    print(f"cycles per measurement: {args.cycles}; neighbours within range: {N_NEIGHBOURS}; load average {_load()}")
+    runs = [_run(args.cycles, args.law) for _ in range(args.repeats)]
+    names = ("baseline", "kernel", "period")
+    # stats[name] = (wall p50, wall p99, cpu p50, cpu p99), each the median over runs
+    stats = {
+        name: tuple(statistics.median(v) for v in zip(*(
+            (*_percentiles(r[name].wall), *_percentiles(r[name].cpu)) for r in runs
+        )))
+        for name in names
+    }
+    print(f"law {args.law}; cycles per measurement: {args.cycles} x {args.repeats} repeats (medians of per-run "
+          f"percentiles); neighbours within range: {N_NEIGHBOURS}; load average {_load()}; "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
     print(f"{'measurement':<10} {'wall p50':>9} {'wall p99':>9} {'cpu p50':>9} {'cpu p99':>9} {'p50/baseline':>13}  [us]")
-    b50 = _percentiles(base.wall)[0]
-    for name, timer in (("baseline", base), ("kernel", kernel), ("period", period)):
-        w50, w99 = _percentiles(timer.wall)
-        c50, c99 = _percentiles(timer.cpu)
+    b50 = stats["baseline"][0]
+    for name in names:
+        w50, w99, c50, c99 = stats[name]
         print(f"{name:<10} {w50:9.1f} {w99:9.1f} {c50:9.1f} {c99:9.1f} {w50 / b50:13.1f}")
-    for name, timer in (("kernel", kernel), ("period", period)):
-        w99, c99 = _percentiles(timer.wall)[1], _percentiles(timer.cpu)[1]
+    for name in ("kernel", "period"):
+        w99, c99 = stats[name][1], stats[name][3]
         verdict = lambda v: "met" if v <= 1000 else "MISSED"  # noqa: E731
         print(f"target p99 <= 1000 us, {name}: wall {verdict(w99)}, cpu {verdict(c99)}")
 
@@ -168,6 +199,7 @@ def _load() -> str:
         return Path("/proc/loadavg").read_text().split()[0]
     except OSError:
         return "?"
+
 
 if __name__ == "__main__":
     main()
