@@ -1,0 +1,123 @@
+"""Arc geometry of a convex hull for the ``capture`` law: perimeter coordinates, blocked arcs, visibility.
+
+The arc coordinate ``s`` runs counter-clockwise along the hull boundary from vertex 0 (edge ``k`` spans
+``[start_k, start_k + length_k)``). All functions are vectorised over points. Pure: numpy only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tugswarm.core.geometry import Hull
+
+__all__ = ["arc_coordinates", "blocked_half_widths", "boundary_at", "edge_starts", "sees_blockers"]
+
+
+def edge_starts(hull: Hull) -> NDArray[np.float64]:
+    """(K,) arc coordinate of each vertex (the start of the edge leaving it) [m]."""
+    return np.concatenate(([0.0], np.cumsum(hull.edge_lengths)[:-1]))
+
+
+def arc_coordinates(hull: Hull, point: NDArray[np.float64], on_edge: NDArray[np.bool_],
+                    index: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
+    """``(s, edge, offset)`` of boundary points given as a :class:`~tugswarm.core.geometry.BoundaryProjection`'s
+    ``point``, ``on_edge`` and ``index``. A vertex is reported on the edge that leaves it (offset 0)."""
+    k = np.asarray(index, dtype=np.int64)
+    v = hull.vertices[k]
+    t = hull.tangents[k]
+    offset = np.where(on_edge, (point[:, 0] - v[:, 0]) * t[:, 0] + (point[:, 1] - v[:, 1]) * t[:, 1], 0.0)
+    offset = np.clip(offset, 0.0, hull.edge_lengths[k])
+    return edge_starts(hull)[k] + offset, k, offset
+
+
+def boundary_at(hull: Hull, s: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
+    """``(point, edge, offset)`` of the boundary at arc coordinates ``s`` (wrapped modulo the perimeter)."""
+    starts = edge_starts(hull)
+    s = np.mod(np.asarray(s, dtype=float), hull.perimeter)
+    k = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(starts) - 1)
+    offset = np.minimum(s - starts[k], hull.edge_lengths[k])
+    return hull.vertices[k] + offset[:, None] * hull.tangents[k], k, offset
+
+
+def blocked_half_widths(hull: Hull, edge: NDArray[np.int64], offset: NDArray[np.float64],
+                        point: NDArray[np.float64], radius: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Arc lengths ``(ahead, behind)`` from boundary points to the first boundary point at Euclidean ``radius``.
+
+    Counter-clockwise (``ahead``) and clockwise (``behind``): the boundary points closer than ``radius`` to
+    ``point`` form the open arc ``(s - behind, s + ahead)``. Walks edge by edge: along a convex curve the
+    distance to one of its points grows up to the far side, and ``radius`` is small against the hull.
+    """
+    kk = len(hull.vertices)
+    lengths = hull.edge_lengths
+    out = []
+    for direction in (1, -1):
+        rem = lengths[edge] - offset if direction > 0 else offset.copy()
+        width = np.where(rem >= radius, radius, np.nan)
+        k = edge.copy()
+        for _ in range(kk):
+            todo = np.isnan(width)
+            if not todo.any():
+                break
+            k = np.where(todo, (k + direction) % kk, k)
+            # the next edge, walked from its end nearest to the point: a + tau d, tau >= 0
+            a = hull.vertices[k] if direction > 0 else hull.vertices[(k + 1) % kk]
+            d = hull.tangents[k] * direction
+            wx, wy = a[:, 0] - point[:, 0], a[:, 1] - point[:, 1]
+            wd = wx * d[:, 0] + wy * d[:, 1]
+            disc = wd * wd - (wx * wx + wy * wy) + radius * radius
+            tau = -wd + np.sqrt(np.maximum(disc, 0.0))
+            hit = todo & (disc >= 0.0) & (tau <= lengths[k])
+            width = np.where(hit, rem + np.maximum(tau, 0.0), width)
+            rem = np.where(todo & ~hit, rem + lengths[k], rem)
+        out.append(np.where(np.isnan(width), rem, width))
+    return out[0], out[1]
+
+
+def sees_blockers(hull: Hull, normal: NDArray[np.float64], sd: NDArray[np.float64],
+                  s: NDArray[np.float64], x: NDArray[np.float64], direction: int, radius: float,
+                  robot_radius: float, height: float, reach: float) -> NDArray[np.bool_]:
+    """True where a robot is sure to see every robot that could block the boundary point ``s + x``.
+
+    Args:
+        hull: the hull.
+        normal: (M, 2) the robots' outward normals at their projections; ``sd`` (M,) their signed distances
+            to the hull; ``s`` (M,) the arc coordinates of their projections.
+        x: (M,) arc offset of the point, on the side ``direction`` (+1 counter-clockwise, -1 clockwise).
+        radius: blocking radius ``D`` (a robot blocks the boundary points within ``D`` of its projection).
+        robot_radius: ``rho``; ``height``: largest hull clearance of a potential blocker above ``rho``.
+        reach: sensing range, centre to centre.
+
+    A blocker's projection lies in the blocked arc around the point, so at most ``X = |x| + extent`` of
+    arc away, and its centre ``h`` in ``[rho, rho + height]`` above the hull. Unrolling the offset curve
+    through the robot (length ``X + sd Theta`` to above the blocker, ``Theta`` the turning of the outward
+    normal on the way) bounds the distance: ``d <= sqrt((X + sd Theta)^2 + (sd - h)^2)``
+    (tests/core/test_law_capture.py checks the bound on random convex hulls). The bound only shrinks while
+    the robot travels along its lane towards the point, so a verified point stays verified. When the
+    blocked arc reaches back past the robot's own projection, that end is bounded the same way.
+    """
+    point, edge, offset = boundary_at(hull, s + x)
+    ahead, behind = blocked_half_widths(hull, edge, offset, point, radius)
+    far, near = (ahead, behind) if direction > 0 else (behind, ahead)
+    ok = _within(hull, normal, sd, s, np.abs(x) + far, direction, robot_radius, height, reach)
+    # the blocked arc may also reach back past the robot's own projection: bound that end too
+    back = near > np.abs(x)
+    if back.any():
+        ok &= ~back | _within(hull, normal, sd, s, near - np.abs(x), -direction, robot_radius, height, reach)
+    return ok
+
+
+def _within(hull: Hull, normal: NDArray[np.float64], sd: NDArray[np.float64], s: NDArray[np.float64],
+            arc: NDArray[np.float64], direction: int, robot_radius: float, height: float,
+            reach: float) -> NDArray[np.bool_]:
+    """The unrolled bound of :func:`sees_blockers` for blockers at most ``arc`` away in ``direction``."""
+    _, k_far, off_far = boundary_at(hull, s + direction * arc)
+    if direction < 0:  # walking clockwise onto a vertex, the far side is the previous edge
+        k_far = np.where(off_far <= 0.0, (k_far - 1) % len(hull.vertices), k_far)
+    n_far = hull.normals[k_far]
+    turn = np.arctan2(normal[:, 0] * n_far[:, 1] - normal[:, 1] * n_far[:, 0],
+                      normal[:, 0] * n_far[:, 0] + normal[:, 1] * n_far[:, 1])
+    theta = np.mod(direction * turn, 2.0 * np.pi)
+    along = arc + np.maximum(sd, 0.0) * theta
+    drop = np.maximum(np.abs(sd - robot_radius), np.abs(sd - robot_radius - height))
+    return along * along + drop * drop <= reach * reach
