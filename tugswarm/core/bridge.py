@@ -69,11 +69,20 @@ class BridgeTuning:
 
 
 def barge_estimator_params(base: EstimatorParams | None = None) -> EstimatorParams:
-    """The own-state EKF's parameters with the barge's process noise (a barge manoeuvres slowly)."""
+    """The own-state EKF's parameters retuned for a barge: it manoeuvres slowly, and its velocity matters.
+
+    A tug adds the barge's velocity under it to its own command (control.py, feed-forward), so noise
+    in the published barge velocity is approach-speed error at docking. On a SITL tracker log (a
+    stationary barge, 2 cm GPS) the tug's tuning gave velocity errors of 2.3 / 7.4 cm/s (p50 / p99),
+    these give 0.8 / 1.7 cm/s: acceleration noise 1e-4 m^2/s^3 (a 1.7 s smoothing time constant,
+    ample for a barge), yaw acceleration 1e-4 rad^2/s^3, and the GPS ground velocity trusted at
+    5 cm/s. The position error (2.5-4 cm, the receiver's bias walk) is the same either way.
+    """
     from dataclasses import replace
 
     p = base or EstimatorParams()
-    return replace(p, own_accel_psd=p.barge_accel_psd, own_yaw_accel_psd=p.barge_yaw_accel_psd)
+    return replace(p, own_accel_psd=p.barge_accel_psd / 50.0, own_yaw_accel_psd=p.barge_yaw_accel_psd / 10.0,
+                   gps_vel_std_mps=0.05)
 
 
 def _due(t: float, next_t: float | None, period: float) -> tuple[bool, float | None]:

@@ -1,0 +1,461 @@
+"""``tugswarm tug CONFIG --id ID [--log-dir DIR] [--clock monotonic|sim]``: one tug's daemon.
+
+The imperative shell around the pure tug core. One thread, one loop:
+
+1. drain the autopilot link (`MavlinkLink`, the config's address; the session identifies as the
+   tug's onboard controller, sysid = the tug's, compid 191, and requests its streams) and the zenoh
+   subscriptions (neighbour states through the emulated radio of ``[radio]``, the barge pose, fleet
+   commands, liveliness of the other tugs), every record stamped with the daemon's clock;
+2. feed them, and ticks, through `tugswarm.loop.pump` (the same pump replay runs) with the mission
+   recorder as its sink, so everything received and sent is in ``LOG_DIR/tugs/<id>/``;
+3. put what each step produced on the wire (MAVLink frames to the autopilot, zenoh puts);
+4. sleep until the next input or the next tick (`TickScheduler`).
+
+Exit paths (for a supervisor, ``tugswarm launch``):
+
+- SIGINT / SIGTERM: command HOLD (the core has no shutdown input, so the shell encodes a zero-speed
+  setpoint and ``SetMode(HOLD)`` with a MAVLink session of its own, resends until the heartbeat
+  shows HOLD, at most 2 s), flush the logs, close every session, exit **0**. HOLD is *not* commanded
+  when a human has taken the vehicle (OVERRIDDEN), or when the daemon never commanded a vehicle that
+  is not in GUIDED. The HOLD frames go to the ``.tlog`` and the mission log's ``shell/mavlink/tx``
+  channel (`MissionRecorder.shell_tx`: logged, not compared by replay).
+- An exception from the core: logged with the input that caused it (stderr and the mission log),
+  no more setpoints (the autopilot's 3 s guided timeout stops the boat), exit **1**: restart me.
+- A bad config or address: the message names the file and the key, exit **2** before any socket.
+- A transport that cannot be opened (zenoh, the link, no sim clock): exit **3**.
+
+Stdout carries one line, ``READY tug <id> ...``, once the sessions are open; stderr carries the
+core's log lines (transitions, overrides, faults).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import socket
+import sys
+import time
+import traceback
+from collections.abc import Iterator, Sequence
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from tugswarm.codec import payloads
+from tugswarm.config import ConfigError, FleetConfig, config_to_table, load_config
+from tugswarm.core import vehicle as vh
+from tugswarm.core.modes import Phase
+from tugswarm.record.records import CoreOut, Inbound, LogOut, MavlinkIn, MavlinkOut, TickIn, ZenohIn, ZenohOut, describe
+from tugswarm.transport.clock import Clock, MonotonicClock, SimClockFollower
+from tugswarm.transport.mavlink_link import MavlinkLink, parse_address
+from tugswarm.transport.zenoh_bus import RadioModel, ZenohBus, make_zenoh_config
+from tugswarm.zenoh_plan import SessionPlan, plan_tug
+
+__all__ = ["main", "TugDaemon", "TickScheduler", "StopFlag", "open_bus", "make_clock", "EXIT_OK", "EXIT_CORE",
+           "EXIT_USAGE", "EXIT_TRANSPORT"]
+
+EXIT_OK, EXIT_CORE, EXIT_USAGE, EXIT_TRANSPORT = 0, 1, 2, 3
+_HOLD_CONFIRM_S = 2.0
+_HOLD_RESEND_S = 0.5
+
+
+class TickScheduler:
+    """When the daemon ticks its core: right after each new own position. Pure; times on the daemon's clock.
+
+    The lowest position-to-setpoint latency comes from ticking as soon as a position arrives. The
+    core, though, emits a setpoint only on a tick at or after its next due time ``N`` (its rate
+    limiter: ``N`` advances by one control period per setpoint, and re-anchors to ``t + period``
+    after a tick more than a period late). The scheduler mirrors ``N`` from the setpoints it sees
+    and, for a position arriving at ``a`` while the tug approaches:
+
+    - ``a >= N`` (or ``N`` unknown): tick now;
+    - ``a`` early by at most ``hold_s`` (arrival jitter): tick at ``N``, so this position still makes
+      this period's setpoint;
+    - earlier than that (the position stream is out of phase with ``N``): skip it. The next position,
+      one period later, is then past ``N``; from there on every position is (the core's grid runs a
+      little behind the arrivals), at the cost of one setpoint.
+
+    Outside the approach it ticks on every position. Without positions a fallback timer ticks every
+    ``fallback_s`` (longer than the position period, so it never steals a setpoint from a position):
+    staleness is still noticed and heartbeats still go out. A mirror that turns out wrong (a tick
+    past ``N`` without a setpoint) is forgotten and relearnt from the next setpoint.
+
+    Args:
+        period_s: the control period [s].
+        fallback_s: the longest time between ticks [s].
+        hold_s: the longest a position is held for its setpoint [s].
+    """
+
+    def __init__(self, period_s: float, fallback_s: float, hold_s: float = 0.003) -> None:
+        if not (period_s > 0 and fallback_s > period_s and 0 <= hold_s < period_s):
+            raise ValueError(f"period_s, fallback_s, hold_s: need 0 <= hold < period < fallback, got "
+                             f"{period_s!r}, {fallback_s!r}, {hold_s!r}")
+        self.period_s, self.fallback_s, self.hold_s = period_s, fallback_s, hold_s
+        self.due: float | None = None
+        """The mirrored next due time ``N`` of the core's setpoints (None: unknown)."""
+        self.approaching = False
+        self.skipped = 0
+        """Positions skipped to re-phase (see the class doc)."""
+        self._last_tick = -math.inf
+        self._position_t: float | None = None
+
+    def position(self, t: float) -> None:
+        """A new own position arrived at ``t``."""
+        if self._position_t is not None:
+            return  # an older one is still waiting: it ticks for both
+        if self.approaching and self.due is not None and self.due - t > self.hold_s:
+            self.skipped += 1  # out of phase: the next position will be due
+            return
+        self._position_t = t
+
+    def observed(self, t: float, approaching: bool, setpoint: bool) -> None:
+        """After the tick at ``t``: is the core approaching, and did it emit a setpoint?"""
+        self.approaching = approaching
+        if not approaching:
+            return
+        if setpoint:
+            n = self.due
+            self.due = n + self.period_s if n is not None and n + self.period_s > t else t + self.period_s
+        elif self.due is not None and t >= self.due - 1e-9:
+            self.due = None  # it was due by our mirror but nothing came: relearn
+
+    def next_tick(self) -> float:
+        """When to tick next (may be in the past: tick now)."""
+        timer = self._last_tick + self.fallback_s
+        if self._position_t is None:
+            return timer
+        if self.approaching and self.due is not None and self._position_t < self.due:
+            return min(self.due, timer)
+        return self._position_t
+
+    def ticked(self, t: float) -> None:
+        """A tick happened at ``t``."""
+        self._last_tick = t
+        self._position_t = None
+
+
+class StopFlag:
+    """SIGINT/SIGTERM -> a flag the loop polls (the handler does nothing else). A second signal forces."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.forced = False
+
+    def install(self) -> None:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, self._on_signal)
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        del frame
+        if self.signum is not None:
+            self.forced = True
+        self.signum = signum
+
+    def __bool__(self) -> bool:
+        return self.signum is not None
+
+
+def open_bus(p: SessionPlan, stop: StopFlag, *, clock: Clock | None = None, radio: RadioModel | None = None,
+             retry_s: float = 30.0) -> ZenohBus:
+    """A `ZenohBus` for a plan; a client whose router is not up yet retries (stop-aware) for ``retry_s``.
+
+    Raises:
+        zenoh.ZError: still failing after ``retry_s``, or a listen port in use.
+        KeyboardInterrupt: never; returns what it has if ``stop`` is raised (the caller checks).
+    """
+    config = make_zenoh_config(p.mode, p.listen, p.connect, p.lease_ms)
+    deadline = time.monotonic() + retry_s
+    while True:
+        try:
+            return ZenohBus(zenoh.open(config), clock=clock, radio=radio)
+        except zenoh.ZError:
+            if p.mode != "client" or time.monotonic() >= deadline or stop:
+                raise
+            time.sleep(0.2)
+            config = make_zenoh_config(p.mode, p.listen, p.connect, p.lease_ms)  # a Config is consumed by open
+
+
+def make_clock(kind: str) -> Clock:
+    """``monotonic`` or ``sim`` (a `SimClockFollower`: feed it with ``subscribe`` on a session)."""
+    return MonotonicClock() if kind == "monotonic" else SimClockFollower(holdover_s=1.0)
+
+
+def wait_sim_clock(clock: Clock, bus: ZenohBus, fleet: str, stop: StopFlag, timeout_s: float) -> bool:
+    """Subscribe a `SimClockFollower` to the fleet's clock and wait (stop-aware) for the first message."""
+    if not isinstance(clock, SimClockFollower):
+        return True
+    clock.subscribe(bus.session, payloads.clock_key(fleet))
+    deadline = time.monotonic() + timeout_s
+    while not stop and time.monotonic() < deadline:
+        if clock.wait_ready(0.2):
+            return True
+    return clock.ready
+
+
+def wall_delay(clock: Clock, sim_delay_s: float) -> float:
+    """Wall seconds until ``sim_delay_s`` of the clock's time has passed (bounded: 50 ms if paused)."""
+    if isinstance(clock, SimClockFollower):
+        speed = clock.speed_factor() if clock.ready else 0.0
+        return 0.05 if speed <= 0 else sim_delay_s / speed
+    return sim_delay_s
+
+
+def _say(who: str, text: str) -> None:
+    print(f"{who}: {text}", file=sys.stderr, flush=True)
+
+
+class TugDaemon:
+    """One tug's shell (see the module doc). `run` returns the exit status."""
+
+    def __init__(self, config: FleetConfig, tug_id: str, *, log_dir: Path, clock: str = "monotonic",
+                 restart: int | None = None, clock_wait_s: float = 30.0) -> None:
+        self.config, self.tug_id = config, tug_id
+        self.tug = config.tug(tug_id)
+        self.index = config.tug_index(tug_id)
+        self.plan = plan_tug(config, tug_id)
+        self.log_dir, self.clock_kind, self.restart, self.clock_wait_s = log_dir, clock, restart, clock_wait_s
+        self.stop = StopFlag()
+        self.who = f"tug {tug_id}"
+        fleet = config.fleet.name
+        self._kinds = {payloads.tug_state_key(fleet, tug_id): "tug-state",
+                       payloads.tug_status_key(fleet, tug_id): "tug-status"}
+        self._commanded = False
+        self._last: Inbound | None = None
+        self.bus: ZenohBus | None = None
+        self.link: MavlinkLink | None = None
+        self.recorder: Any = None
+
+    # ------------------------------------------------------------ setup
+    def _radio(self) -> RadioModel | None:
+        r = self.config.radio
+        if r.loss == 0.0 and r.latency_s == 0.0:
+            return None
+        return RadioModel(loss=r.loss, latency_s=r.latency_s, seed=self.config.fleet.seed + self.index)
+
+    def _open(self, clock: Clock) -> None:
+        fleet = self.config.fleet.name
+        self.bus = bus = open_bus(self.plan, self.stop, clock=clock, radio=self._radio())
+        if not wait_sim_clock(clock, bus, fleet, self.stop, self.clock_wait_s):
+            raise RuntimeError(f"no sim clock on {payloads.clock_key(fleet)} within {self.clock_wait_s:g} s")
+        for key, kind in self._kinds.items():
+            bus.declare_publisher(key, kind)
+        bus.subscribe(payloads.tug_key_pattern(fleet, "state"), radio=True)
+        bus.subscribe(payloads.barge_pose_key(fleet), capacity=64)
+        bus.subscribe(payloads.cmd_key(fleet), capacity=64)
+        bus.watch(payloads.alive_pattern(fleet, "tug"))
+        bus.declare_token(payloads.alive_key(fleet, "tug", self.tug_id))
+        self.link = MavlinkLink(self.tug.mavlink or "", clock)
+
+    def _recorder(self, clock: Clock) -> Any:
+        from tugswarm.record.mcaplog import LogHeader
+        from tugswarm.record.recorder import MissionRecorder, git_describe, tug_log_paths
+
+        log_dir = self.log_dir
+        if log_dir.name == self.tug_id and log_dir.parent.name == "tugs":  # given RUN_DIR/tugs/<id> itself
+            log_dir = log_dir.parent.parent
+        restart = self.restart
+        if restart is None:  # the first free mission-<n> (a supervisor's restart keeps the earlier logs)
+            restart = 0
+            while any(p.exists() for p in tug_log_paths(log_dir, self.tug_id, restart)):
+                restart += 1
+        header = LogHeader(
+            tug_id=self.tug_id, config=config_to_table(self.config), seed=self.config.fleet.seed,
+            git_describe=git_describe(), epoch_offset_s=time.time() - clock.now(),
+            extra={"host": socket.gethostname(), "pid": str(os.getpid()), "clock": self.clock_kind,
+                   "restart": str(restart), "zenoh": self.plan.describe(), "mavlink": self.tug.mavlink or ""},
+        )
+        return MissionRecorder.in_run_dir(log_dir, header, restart)
+
+    # ------------------------------------------------------------ run
+    def run(self) -> int:
+        """Open, loop until a signal or a core error, shut down. Returns the exit status."""
+        self.stop.install()
+        clock = make_clock(self.clock_kind)
+        try:
+            try:
+                self._open(clock)
+                self.recorder = self._recorder(clock)
+            except (zenoh.ZError, OSError, RuntimeError) as err:
+                _say(self.who, f"cannot start: {err}")
+                return EXIT_TRANSPORT
+            if self.stop:
+                return EXIT_OK
+            from tugswarm.loop import build
+
+            core, codecs = build(self.config, self.tug_id)
+            print(f"READY tug {self.tug_id} mavlink={self.tug.mavlink} {self.plan.describe()} clock={self.clock_kind}",
+                  flush=True)
+            status = self._loop(core, codecs, clock)
+            if status == EXIT_OK:
+                self._shutdown(core, codecs, clock)
+            return status
+        finally:
+            self._close()
+
+    def _loop(self, core: Any, codecs: Any, clock: Clock) -> int:
+        from tugswarm.loop import pump
+
+        period = 1.0 / self.config.rates.control_hz
+        sched = TickScheduler(period, fallback_s=2.5 * period)
+        self.scheduler = sched
+        try:
+            for step in pump(core, codecs, self._inbound(clock, sched), sink=self.recorder):
+                self._send(step.to_send)
+                self._observe(step, core, sched)
+        except Exception as exc:  # a bug in the core or a codec (house rule 8): stop commanding
+            what = describe(self._last) if self._last is not None else "(no input)"
+            _say(self.who, f"core raised {type(exc).__name__}: {exc}\n  on input: {what}\n{traceback.format_exc()}"
+                           "  no more setpoints: the autopilot's 3 s guided timeout stops the boat")
+            return EXIT_CORE
+        return EXIT_OK
+
+    def _inbound(self, clock: Clock, sched: TickScheduler) -> Iterator[Inbound]:
+        assert self.bus is not None and self.link is not None
+        bus, link = self.bus, self.link
+        while not self.stop:
+            for t, data in link.recv():
+                yield self._remember(MavlinkIn(t, data))
+            for s in bus.poll():
+                yield self._remember(ZenohIn(s.t, s.key, s.payload))
+            for p in bus.poll_presence():
+                yield self._remember(ZenohIn(p.t, p.key, b"", "put" if p.alive else "delete"))
+            now = clock.now()
+            due = sched.next_tick()
+            if now >= due:
+                sched.ticked(now)
+                yield self._remember(TickIn(now))
+                continue
+            link.wait(min(wall_delay(clock, due - now), 0.2))
+
+    def _remember(self, record: Inbound) -> Inbound:
+        self._last = record
+        return record
+
+    def _send(self, outputs: Sequence[MavlinkOut | ZenohOut]) -> None:
+        assert self.bus is not None and self.link is not None
+        for out in outputs:
+            if isinstance(out, MavlinkOut):
+                self.link.send(out.data)
+            else:
+                self.bus.put(out.key, out.data, self._kinds.get(out.key))
+
+    def _observe(self, step: Any, core: Any, sched: TickScheduler) -> None:
+        setpoint = False
+        for out in step.outputs:
+            if isinstance(out, CoreOut):
+                cmd = out.command
+                setpoint = setpoint or isinstance(cmd, vh.VelocitySetpoint)
+                if isinstance(cmd, (vh.SetMode, vh.Arm, vh.VelocitySetpoint)):
+                    self._commanded = True
+            elif isinstance(out, LogOut):
+                _say(self.who, f"t={out.t:.2f} [{out.level}] {out.text}")
+        if isinstance(step.input, TickIn):
+            sched.observed(step.input.t, core.phase is Phase.APPROACH, setpoint)
+        elif any(isinstance(event, vh.GlobalPosition) for event in step.events):
+            sched.position(step.input.t)
+
+    # ------------------------------------------------------------ shutdown
+    def _shutdown(self, core: Any, codecs: Any, clock: Clock) -> None:
+        """Command HOLD on the way out (see the module doc for when not)."""
+        name = signal.Signals(self.stop.signum).name if self.stop.signum else "stop"
+        hb = codecs.mavlink.last_heartbeat
+        if core.phase is Phase.OVERRIDDEN:
+            _say(self.who, f"{name}: not commanding HOLD: {core.reason}")
+            return
+        if hb is None:
+            _say(self.who, f"{name}: no autopilot heartbeat ever: nothing to hold")
+            return
+        if not self._commanded and hb.mode != vh.RoverMode.GUIDED:
+            _say(self.who, f"{name}: never commanded the vehicle and it is in {hb.mode_name}: left alone")
+            return
+        from tugswarm.codec.mavlink import MavlinkSession
+
+        # Our own session (own sequence numbers): the pump's must stay as replay will rebuild it.
+        session = MavlinkSession(vehicle_sysid=self.tug.sysid, link_timeout_s=self.config.timeouts.link_s)
+        t = clock.now()
+        frames = []
+        own = core.own.estimate(t)
+        if core.phase is Phase.APPROACH and own is not None:
+            from tugswarm.core.frames import yaw_to_compass
+
+            frames.append(session.encode(vh.VelocitySetpoint(vel_east_mps=0.0, vel_north_mps=0.0,
+                                                             yaw_ned_rad=yaw_to_compass(own.yaw_rad))))
+        hold = vh.SetMode(mode=int(vh.RoverMode.HOLD))
+        deadline, resend = time.monotonic() + _HOLD_CONFIRM_S, -math.inf
+        confirmed = False  # by a heartbeat received after our first HOLD (it may already be in HOLD: say so again)
+        while not confirmed and time.monotonic() < deadline and not self.stop.forced:
+            if time.monotonic() >= resend:
+                frames.append(session.encode(hold))
+                for frame in frames:
+                    self._send_logged(clock.now(), frame)
+                frames, resend = [], time.monotonic() + _HOLD_RESEND_S
+            self._drain_link(core, codecs, 0.05)
+            last = codecs.mavlink.last_heartbeat
+            confirmed = last is not None and last.t > t and last.mode == vh.RoverMode.HOLD
+        verdict = "the autopilot reports HOLD" if confirmed else "HOLD not confirmed by a heartbeat"
+        _say(self.who, f"{name}: commanded HOLD (phase {core.phase.name.lower()}): {verdict}")
+
+    def _send_logged(self, t: float, frame: bytes) -> None:
+        assert self.link is not None
+        self.link.send(frame)
+        if self.recorder is not None:
+            self.recorder.shell_tx(t, frame)
+
+    def _drain_link(self, core: Any, codecs: Any, wait_s: float) -> None:
+        """Read the autopilot during shutdown: through the pump (the mission log stays replayable; no ticks)."""
+        from tugswarm.loop import pump
+
+        assert self.link is not None
+        self.link.wait(wait_s)
+        chunks = [MavlinkIn(t, data) for t, data in self.link.recv()]
+        for _step in pump(core, codecs, chunks, sink=self.recorder):
+            pass
+
+    def _close(self) -> None:
+        for closer in (self.recorder, self.link, self.bus):
+            if closer is not None:
+                try:
+                    closer.close()
+                except Exception as err:  # keep closing the others: an unclosed zenoh session hangs exit
+                    _say(self.who, f"closing {type(closer).__name__}: {err}")
+
+
+def _default_log_dir(config: FleetConfig, config_path: str) -> Path:
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    return Path(config.run.runs_dir) / f"{stamp}-{Path(config_path).stem}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry (see the module doc)."""
+    parser = argparse.ArgumentParser(prog="tugswarm tug", description=__doc__.split("\n\n")[0])
+    parser.add_argument("config", help="fleet config (TOML)")
+    parser.add_argument("--id", required=True, help="this tug's id in the config")
+    parser.add_argument("--log-dir", default=None,
+                        help="run directory, logs in DIR/tugs/<id>/ (DIR may also be RUN_DIR/tugs/<id> itself); "
+                             "default runs/<UTC>-<config>")
+    parser.add_argument("--clock", choices=("monotonic", "sim"), default="monotonic",
+                        help="monotonic seconds, or the SITL's sim clock (tugswarm/<fleet>/clock)")
+    parser.add_argument("--restart", type=int, default=None, help="restart number (mission-<n>.mcap); default: first free")
+    parser.add_argument("--clock-wait", type=float, default=30.0, help="seconds to wait for the first sim clock message")
+    args = parser.parse_args(argv)
+    try:
+        config = load_config(args.config)
+        tug = config.tug(args.id)
+        parse_address(tug.mavlink or "")
+    except ConfigError as err:
+        print(f"tugswarm tug: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except ValueError as err:  # the address: name the key it came from
+        print(f"tugswarm tug: {args.config}: tugs[{config.tug_index(args.id)}].mavlink: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    log_dir = Path(args.log_dir) if args.log_dir else _default_log_dir(config, args.config)
+    return TugDaemon(config, args.id, log_dir=log_dir, clock=args.clock, restart=args.restart,
+                     clock_wait_s=args.clock_wait).run()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
