@@ -1,8 +1,8 @@
 """Benchmark: replay speed of a mission log, and what recording costs the live loop.
 
-A log of a few minutes of one tug is generated first: the demo fleet in the SITL (`sitl.sim.Sim`),
-the real `TugCore` for tug1 through `tugswarm.loop.pump`, recorded by `MissionRecorder` (the test
-harness ``tests/record_support.sitl_mission``). Then, each ``--repeats`` times, medians printed:
+A log of a few minutes of one tug is generated first: the demo fleet (paper law unless ``--law``)
+in the SITL (`sitl.sim.Sim`), the real `TugCore` for tug1 through `tugswarm.loop.pump`, recorded
+by `MissionRecorder` (the test harness ``tests/record_support.sitl_mission``). Then, each ``--repeats`` times, medians printed:
 
 - ``read``: `MissionLogReader` over the whole file (CRC checks, JSON/base64 decode), the baseline;
 - ``replay``: `tugswarm.replay.replay_log` (read + decode through the codecs + the core + encode +
@@ -45,10 +45,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=180.0, help="sim seconds of the generated mission")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--law", default="paper", help="controller.law of the mission (the demo ships 'capture')")
     args = ap.parse_args()
 
     work = Path(tempfile.mkdtemp(prefix="bench_replay_"))
-    cfg = demo_config()
+    cfg = demo_config(f'controller.law="{args.law}"')
     t0 = time.perf_counter()
     sitl_mission(work, cfg, args.seconds, tug_ids=["tug1"], start_at_s=2.0)
     gen_s = time.perf_counter() - t0
@@ -58,7 +59,7 @@ def main() -> None:
     inputs = [r for r in records if isinstance(r, INBOUND_TYPES)]
     span_s = inputs[-1].t - inputs[0].t
     size = log.stat().st_size
-    print(f"mission: {args.seconds:.0f} s sim of tug1 (demo config), generated in {gen_s:.1f} s wall")
+    print(f"mission: {args.seconds:.0f} s sim of tug1 (demo config, {args.law} law), generated in {gen_s:.1f} s wall")
     print(f"log: {size / 1e6:.2f} MB, {len(records)} records ({len(inputs)} inputs), {span_s:.1f} s logged, "
           f"{(work / 'tugs' / 'tug1' / 'telemetry.tlog').stat().st_size / 1e6:.2f} MB tlog")
 

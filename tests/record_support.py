@@ -135,8 +135,14 @@ def sitl_mission(run_dir: Path, config: Any, seconds: float, *, tug_ids: list[st
     return {i: cores[i][0] for i in ids}
 
 
-def demo_config() -> Any:
-    """The shipped default demo (three tugs around the Fig. 1 barge)."""
-    from tugswarm.config import load_config
+def demo_config(*overrides: str) -> Any:
+    """The shipped default demo (three tugs around the Fig. 1 barge), with ``section.key=value`` overrides."""
+    from tugswarm.config import apply_overrides, load_config
 
-    return load_config(Path(__file__).resolve().parents[1] / "configs" / "demo.toml")
+    cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "demo.toml")
+    return apply_overrides(cfg, list(overrides)) if overrides else cfg
+
+
+PAPER_LAW = 'controller.law="paper"'
+"""The paper's law (``u = -k grad phi``), whose setpoints depend on every field parameter: the
+replay and what-if tests use it whatever law the demo ships with."""

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as ml
-from record_support import autopilot_frames, demo_config
+from record_support import PAPER_LAW, autopilot_frames, demo_config
 
 from tugswarm.codec import payloads
 from tugswarm.core.events import InputDropped, Liveliness, Received, Tick
@@ -17,7 +17,7 @@ from tugswarm.loop import TugCodecs, build, pump
 from tugswarm.record import CoreOut, LogOut, MavlinkIn, MavlinkOut, TickIn, ZenohIn, ZenohOut
 from tugswarm.record.canonical import canonical_json
 
-CFG = demo_config()
+CFG = demo_config(PAPER_LAW)
 FLEET = CFG.fleet.name
 SYSID = CFG.tug("tug1").sysid
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
-from record_support import EPOCH_S, demo_config, sitl_mission
+from record_support import EPOCH_S, PAPER_LAW, demo_config, sitl_mission
 
 from tugswarm.record import (
     CoreOut,
@@ -25,6 +25,7 @@ from tugswarm.record import (
     ZenohIn,
     read_mission_log,
 )
+from tugswarm.record import code_fingerprint
 from tugswarm.record.tlog import split_frames
 from tugswarm.replay import EXIT_CORRUPT, EXIT_DIVERGED, EXIT_OK, EXIT_USAGE, find_logs, main, replay_log
 
@@ -33,9 +34,9 @@ TUGS = ["tug1", "tug2"]
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """20 s of the demo fleet in SITL, two tugs with cores (started at 2 s), recorded as a daemon would."""
+    """20 s of the demo fleet (paper law) in SITL, two tugs with cores (started at 2 s), recorded as a daemon would."""
     root = tmp_path_factory.mktemp("run")
-    sitl_mission(root, demo_config(), 20.0, tug_ids=TUGS, start_at_s=2.0)
+    sitl_mission(root, demo_config(PAPER_LAW), 20.0, tug_ids=TUGS, start_at_s=2.0)
     return root
 
 
@@ -72,7 +73,7 @@ def test_the_log_header_carries_config_seed_and_versions(run_dir: Path) -> None:
 
     header, _ = read_mission_log(run_dir / "tugs" / "tug2" / "mission.mcap")
     assert header.tug_id == "tug2" and header.seed == demo_config().fleet.seed
-    assert header.config == json.loads(json.dumps(config_to_table(demo_config())))
+    assert header.config == json.loads(json.dumps(config_to_table(demo_config(PAPER_LAW))))
     assert header.git_describe and header.epoch_offset_s == EPOCH_S
 
 
@@ -141,6 +142,18 @@ def test_frames_the_shell_sent_itself_are_kept_but_not_compared(run_dir: Path, t
     result = replay_log(tmp_path / "m.mcap")
     assert result.identical and result.shell_frames == 1
     assert read_mission_log(tmp_path / "m.mcap")[1][-1] == ShellOut(result.t_last, hold)
+
+
+def test_replay_says_when_the_code_differs_from_the_logged_code(run_dir: Path, tmp_path: Path) -> None:
+    src = run_dir / "tugs" / "tug1" / "mission.mcap"
+    header, _ = read_mission_log(src)
+    assert header.code_fingerprint  # filled in by the recorder
+    if code_fingerprint() != header.code_fingerprint:
+        pytest.skip("core/codec sources changed on disk during this test run (another session is editing them)")
+    assert not any("code differs" in n for n in replay_log(src).notes)
+    _rewrite(src, tmp_path / "m.mcap", lambda r: r, header=replace(header, code_fingerprint="0123456789abcdef"))
+    result = replay_log(tmp_path / "m.mcap")
+    assert result.identical and any("code differs" in n and "0123456789abcdef" in n for n in result.notes)
 
 
 def test_replay_uses_the_logged_config(run_dir: Path, tmp_path: Path) -> None:

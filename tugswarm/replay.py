@@ -231,16 +231,20 @@ def replay_log(path: str | Path, overrides: list[str] | None = None, on_step: On
 def _version_notes(header: LogHeader) -> list[str]:
     """Say so when the code replaying differs from the code that logged (a divergence is then expected)."""
     from tugswarm import __version__
-    from tugswarm.record.recorder import git_describe
+    from tugswarm.record.recorder import code_fingerprint, git_describe
 
     notes = []
     if header.tugswarm_version != __version__:
         notes.append(f"logged by tugswarm {header.tugswarm_version}, replayed by {__version__}")
+    if header.code_fingerprint:
+        now = code_fingerprint()
+        if now != header.code_fingerprint:
+            notes.append(f"the code differs from the code that logged (fingerprint {header.code_fingerprint}, now "
+                         f"{now}: core/codec/loop/config sources or library versions): a divergence is expected")
+        return notes  # the fingerprint is the stronger check; git describe would only add noise
     now = git_describe()
     if header.git_describe and now and header.git_describe != now:
         notes.append(f"logged at git {header.git_describe}, replaying at git {now}")
-    elif header.git_describe and now.endswith("-dirty"):
-        notes.append(f"replaying from a modified tree ({now}): uncommitted changes may diverge")
     return notes
 
 

@@ -29,7 +29,7 @@ from tugswarm.record.records import (
     ZenohIn,
     ZenohOut,
 )
-from tugswarm.record.recorder import MissionRecorder, git_describe, tug_log_paths
+from tugswarm.record.recorder import MissionRecorder, code_fingerprint, git_describe, tug_log_paths
 from tugswarm.record.tlog import TlogWriter, read_tlog
 
 __all__ = [
@@ -54,6 +54,7 @@ __all__ = [
     "MissionRecorder",
     "tug_log_paths",
     "git_describe",
+    "code_fingerprint",
     "TlogWriter",
     "read_tlog",
 ]

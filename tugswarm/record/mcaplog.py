@@ -76,6 +76,9 @@ class LogHeader:
     """UNIX time minus core time [s] at the start of the run (to place ``t`` on a calendar)."""
     extra: Mapping[str, str] = field(default_factory=dict)
     """Free-form strings the shell adds (host, start time, restart count...)."""
+    code_fingerprint: str = ""
+    """Hash of the sources and library versions the pump runs on (`tugswarm.record.code_fingerprint`);
+    `MissionRecorder` fills it in when the shell leaves it empty."""
 
     def to_metadata(self) -> dict[str, str]:
         values = {
@@ -88,6 +91,7 @@ class LogHeader:
             "epoch_offset_s": repr(float(self.epoch_offset_s)),
             "config": canonical_dumps(self.config),
             "extra": canonical_dumps(dict(self.extra)),
+            "code_fingerprint": self.code_fingerprint,
         }
         values["crc32"] = str(zlib.crc32(canonical_dumps(values).encode()))
         return values
@@ -110,6 +114,7 @@ class LogHeader:
             git_describe=body["git_describe"],
             epoch_offset_s=float(body["epoch_offset_s"]),
             extra=json.loads(body["extra"]),
+            code_fingerprint=body.get("code_fingerprint", ""),
         )
 
 

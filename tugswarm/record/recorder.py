@@ -11,6 +11,9 @@ Impure (files). The run-directory layout it writes into is in ``docs/logs.md``:
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import importlib.metadata
 import subprocess
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -22,7 +25,12 @@ from tugswarm.record.tlog import TlogWriter
 if TYPE_CHECKING:
     from tugswarm.loop import Step
 
-__all__ = ["MissionRecorder", "tug_log_paths", "git_describe"]
+__all__ = ["MissionRecorder", "tug_log_paths", "git_describe", "code_fingerprint", "FINGERPRINT_SOURCES"]
+
+FINGERPRINT_SOURCES = ("__init__.py", "config.py", "configschema.py", "loop.py", "core", "codec")
+"""What the pump's outputs depend on, relative to the ``tugswarm`` package directory."""
+FINGERPRINT_LIBRARIES = ("numpy", "scipy", "filterpy", "shapely", "pymap3d", "pymavlink")
+"""Libraries whose version can change the core's floats or the codecs' bytes."""
 
 
 def git_describe(path: str | Path | None = None) -> str:
@@ -38,6 +46,29 @@ def git_describe(path: str | Path | None = None) -> str:
     except (OSError, subprocess.SubprocessError):
         return ""
     return proc.stdout.strip() if proc.returncode == 0 else ""
+
+
+def code_fingerprint(package_dir: str | Path | None = None) -> str:
+    """A short hash of the code the pump runs: `FINGERPRINT_SOURCES` and the `FINGERPRINT_LIBRARIES` versions.
+
+    Unlike ``git describe`` it sees uncommitted edits, so replay can tell "the code changed" from
+    "the core is nondeterministic".
+    """
+    root = Path(package_dir) if package_dir is not None else Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    files: list[Path] = []
+    for name in FINGERPRINT_SOURCES:
+        path = root / name
+        files += sorted(path.rglob("*.py")) if path.is_dir() else [path] if path.exists() else []
+    for path in files:
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    for lib in FINGERPRINT_LIBRARIES:
+        try:
+            version = importlib.metadata.version(lib)
+        except importlib.metadata.PackageNotFoundError:
+            version = "-"
+        digest.update(f"{lib}={version}\0".encode())
+    return digest.hexdigest()[:16]
 
 
 def tug_log_paths(run_dir: str | Path, tug_id: str, restart: int = 0) -> tuple[Path, Path]:
@@ -60,6 +91,8 @@ class MissionRecorder:
     def __init__(self, mission_path: str | Path, header: LogHeader, tlog_path: str | Path | None = None, *,
                  chunk_size: int = 32 * 1024, flush_interval_s: float = 1.0) -> None:
         Path(mission_path).parent.mkdir(parents=True, exist_ok=True)
+        if not header.code_fingerprint:
+            header = dataclasses.replace(header, code_fingerprint=code_fingerprint())
         self.log = MissionLogWriter(mission_path, header, chunk_size=chunk_size, flush_interval_s=flush_interval_s)
         self.tlog: TlogWriter | None = None
         if tlog_path is not None:
