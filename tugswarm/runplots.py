@@ -56,6 +56,22 @@ def _separation(truth: Any, robot_radius: float) -> np.ndarray:
     return out - 2.0 * robot_radius
 
 
+def _q_optimal(run_dir: Path, cfg: Any, n: int) -> float | None:
+    """The central optimum: from summary.json when it is there (it takes seconds for large fleets)."""
+    from tugswarm.core.grasp import optimal_grasp
+    from tugswarm.fleet.rundir import SUMMARY_NAME, read_json
+
+    path = run_dir / SUMMARY_NAME
+    if path.exists():
+        summary = read_json(path)
+        if summary.get("tugs") == n and "q_optimal" in summary:
+            return summary["q_optimal"]
+    try:
+        return optimal_grasp(cfg.hull, n, cfg.field.dmin).q if n else None
+    except ValueError:
+        return None
+
+
 def make_figures(run_dir: str | Path, config: Any | None = None) -> list[Path]:
     """Write the three figures into ``RUN_DIR/figures``; returns their paths.
 
@@ -68,7 +84,6 @@ def make_figures(run_dir: str | Path, config: Any | None = None) -> list[Path]:
     import matplotlib.pyplot as plt
 
     from tugswarm.config import load_config
-    from tugswarm.core.grasp import optimal_grasp
     from tugswarm.fleet.rundir import CONFIG_NAME
     from tugswarm.fleet.truth import read_truth, truth_paths
 
@@ -113,10 +128,7 @@ def make_figures(run_dir: str | Path, config: Any | None = None) -> list[Path]:
     a1.grid(alpha=0.3, which="both")
     a1.set_title(f"potential and grasp quality ({title})", fontsize=9)
     a2.plot(t, q, lw=1.2, label="q (attached tugs)")
-    try:
-        q_opt = optimal_grasp(cfg.hull, len(truth.tug_ids), cfg.field.dmin).q if truth.tug_ids else None
-    except ValueError:
-        q_opt = None
+    q_opt = _q_optimal(run_dir, cfg, len(truth.tug_ids))
     if q_opt:
         a2.axhline(q_opt, ls="--", color="0.4", label=f"central optimum {q_opt:.2f}")
     a2.set_ylabel("q = sum |r_i| [m]")

@@ -175,6 +175,7 @@ class Lockstep:
         self.bridge = _Bridge(config)
         self.monitor = FleetMonitor(config)
         self.truth = TruthRecorder(self.run_dir, self.ids, self.dt)
+        self.truth.sample(self.sim.world)  # t = 0
         self.schedulers = [_scheduler(config) for _ in self.ids]
         self.bridge_every = max(1, round(1.0 / (config.rates.barge_hz * self.dt)))
         self.truth_every = max(1, round(1.0 / (TRUTH_PUBLISH_HZ * self.dt)))
