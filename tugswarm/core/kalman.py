@@ -26,18 +26,17 @@ measurement noise, ``y`` innovation, ``S`` its covariance):
 
 filterpy's `ExtendedKalmanFilter.predict` only applies a linear ``F x`` (its docs say to override
 ``predict_x`` for a nonlinear model). We predict with the procedural `ekf_predict` (``x = f(x, dt)``,
-``P = F P F' + Q``) and update with filterpy's `update` (Joseph form, residual hook). `ekf_update`
-is the procedural twin of that update; a test checks the two agree (filterpy's
-``test_procedure_form`` idea).
+``P = F P F' + Q``). The update is filterpy's `update`, equation for equation (Joseph form, the same
+products in the same order, the residual hook), run here on the filterpy EKF's own ``x``, ``P``,
+``y``, ``S``, ``SI``, ``K``: filterpy's method spends most of its ~80 us in `scipy.linalg.inv`'s
+argument checks and dispatch and in a `deepcopy` of ``z``, for matrices of at most 4x4, while the
+core runs a dozen updates per 10 Hz period. `small_inverse` replaces scipy's inverse (closed form
+up to 2x2, `numpy.linalg.inv` above). `ekf_update` is the procedural twin; tests check both against
+filterpy's `update` (filterpy's ``test_procedure_form`` idea).
 
-State orders (ENU world frame, SI units, yaw counter-clockwise from +x):
-- own tug (`OWN_MODEL`): ``[x, y, vx, vy, yaw, yaw_rate]``: constant velocity, constant turn rate.
-- neighbour (`CV_MODEL`): ``[x, y, vx, vy]``.
-- barge (`BARGE_MODEL`): ``[x, y, yaw, u, v, r]``, ``u, v`` body-frame surge/sway, ``r`` yaw rate.
-  A barge moves like a rigid body: its velocity turns with it, so a turning barge is predicted on
-  an arc, which a world-frame constant-velocity model would not do.
+State orders and the models themselves: `tugswarm.core.process_models` (re-exported here).
 
-Pure: numpy, scipy.special and filterpy only. Textbook letters are allowed here (as in estimator.py).
+Pure: numpy, scipy and filterpy only. Textbook letters are allowed here (as in estimator.py).
 """
 
 from __future__ import annotations
@@ -48,8 +47,11 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
+import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter
 from scipy.special import chdtri
+
+from tugswarm.core.process_models import BARGE_MODEL, CV_MODEL, OWN_MODEL, Model
 
 __all__ = [
     "EstimatorParams",
@@ -62,6 +64,7 @@ __all__ = [
     "ekf_predict",
     "ekf_update",
     "gate_threshold",
+    "small_inverse",
     "wrap_angle",
 ]
 
@@ -123,110 +126,7 @@ class EstimatorParams:
             raise ValueError(f"gate_probability: must be < 1, got {self.gate_probability!r}")
 
 
-# ---------------------------------------------------------------------------------------------
-# Models: f(x, dt), its Jacobian F(x, dt) and Q(x, dt, params). Constant-velocity blocks use the
-# continuous white-noise acceleration discretisation: per axis [[dt^3/3, dt^2/2], [dt^2/2, dt]] * q.
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class Model:
-    """A process model: dimension, transition, its Jacobian, process noise, and the wrapped angle index."""
-
-    name: str
-    dim: int
-    fx: Callable[[np.ndarray, float], np.ndarray]
-    F: Callable[[np.ndarray, float], np.ndarray]
-    Q: Callable[[np.ndarray, float, EstimatorParams], np.ndarray]
-    angle_index: int | None
-    linear: bool = False
-    """``f(x) = F x`` exactly (then ``fx`` is not called)."""
-
-
-_EYE4, _EYE6 = np.eye(4), np.eye(6)
-
-
-def _own_F(x: np.ndarray, dt: float) -> np.ndarray:
-    F = _EYE6.copy()
-    F[0, 2] = F[1, 3] = F[4, 5] = dt
-    return F
-
-
-def _own_fx(x: np.ndarray, dt: float) -> np.ndarray:
-    return _own_F(x, dt) @ x
-
-
-def _put_cv(Q: np.ndarray, i: int, j: int, dt: float, q: float) -> None:
-    # One axis of the white-noise-acceleration block, written in place (np.ix_ is slow).
-    a, b, c = q * dt**3 / 3.0, q * dt**2 / 2.0, q * dt
-    Q[i, i], Q[i, j], Q[j, i], Q[j, j] = a, b, b, c
-
-
-def _own_Q(x: np.ndarray, dt: float, p: EstimatorParams) -> np.ndarray:
-    Q = np.zeros((6, 6))
-    _put_cv(Q, 0, 2, dt, p.own_accel_psd)
-    _put_cv(Q, 1, 3, dt, p.own_accel_psd)
-    _put_cv(Q, 4, 5, dt, p.own_yaw_accel_psd)
-    return Q
-
-
-def _cv_F(x: np.ndarray, dt: float) -> np.ndarray:
-    F = _EYE4.copy()
-    F[0, 2] = F[1, 3] = dt
-    return F
-
-
-def _cv_fx(x: np.ndarray, dt: float) -> np.ndarray:
-    return _cv_F(x, dt) @ x
-
-
-def _cv_Q(x: np.ndarray, dt: float, p: EstimatorParams) -> np.ndarray:
-    Q = np.zeros((4, 4))
-    _put_cv(Q, 0, 2, dt, p.neighbour_accel_psd)
-    _put_cv(Q, 1, 3, dt, p.neighbour_accel_psd)
-    return Q
-
-
-def _barge_fx(x: np.ndarray, dt: float) -> np.ndarray:
-    # Position integrates the body velocity rotated by the mid-step heading (second order in r dt).
-    px, py, yaw, u, v, r = x
-    m = yaw + 0.5 * r * dt
-    c, s = math.cos(m), math.sin(m)
-    return np.array([px + (c * u - s * v) * dt, py + (s * u + c * v) * dt, yaw + r * dt, u, v, r])
-
-
-def _barge_F(x: np.ndarray, dt: float) -> np.ndarray:
-    _px, _py, yaw, u, v, r = x
-    m = yaw + 0.5 * r * dt
-    c, s = math.cos(m), math.sin(m)
-    dxdm = (-s * u - c * v) * dt  # d(px')/d(m)
-    dydm = (c * u - s * v) * dt
-    F = _EYE6.copy()
-    F[0, 2], F[0, 3], F[0, 4], F[0, 5] = dxdm, c * dt, -s * dt, dxdm * 0.5 * dt
-    F[1, 2], F[1, 3], F[1, 4], F[1, 5] = dydm, s * dt, c * dt, dydm * 0.5 * dt
-    F[2, 5] = dt
-    return F
-
-
-def _barge_Q(x: np.ndarray, dt: float, p: EstimatorParams) -> np.ndarray:
-    # Body-frame acceleration noise w: v_body += w dt, p_world += R(yaw) w dt^2/2. With R orthogonal
-    # the position block stays q dt^3/3 I and the cross block is q dt^2/2 R: PSD by construction.
-    yaw = x[2]
-    c, s = math.cos(yaw), math.sin(yaw)
-    Rm = np.array([[c, -s], [s, c]])
-    q, qy = p.barge_accel_psd, p.barge_yaw_accel_psd
-    Q = np.zeros((6, 6))
-    Q[0:2, 0:2] = q * dt**3 / 3.0 * np.eye(2)
-    Q[0:2, 3:5] = q * dt**2 / 2.0 * Rm
-    Q[3:5, 0:2] = Q[0:2, 3:5].T
-    Q[3:5, 3:5] = q * dt * np.eye(2)
-    _put_cv(Q, 2, 5, dt, qy)
-    return Q
-
-
-OWN_MODEL = Model("own", 6, _own_fx, _own_F, _own_Q, angle_index=4, linear=True)
-CV_MODEL = Model("cv", 4, _cv_fx, _cv_F, _cv_Q, angle_index=None, linear=True)
-BARGE_MODEL = Model("barge", 6, _barge_fx, _barge_F, _barge_Q, angle_index=2)
+_EYE = {4: np.eye(4), 6: np.eye(6)}  # filterpy's _I of each state dimension
 
 
 # ---------------------------------------------------------------------------------------------
@@ -243,12 +143,34 @@ def ekf_predict(x: np.ndarray, P: np.ndarray, fx: np.ndarray, F: np.ndarray, Q: 
     return fx.copy(), _symmetric(F @ P @ F.T + Q)
 
 
+def small_inverse(S: np.ndarray) -> np.ndarray:
+    """``S^-1`` of a small innovation covariance (a new array); what filterpy's `update` gets from scipy.
+
+    1x1 and 2x2 in closed form, larger with `numpy.linalg.inv`: a few microseconds instead of the
+    ~40 us of `scipy.linalg.inv`'s checks. A non-finite or singular ``S`` goes to `scipy.linalg.inv`
+    itself, so it raises exactly what filterpy's `update` raised (ValueError, LinAlgError).
+    """
+    n = S.shape[0]
+    if n == 1:
+        s = float(S[0, 0])
+        if s != 0.0 and math.isfinite(s):
+            return np.array([[1.0 / s]])
+    elif n == 2:
+        (a, b), (c, d) = S.tolist()
+        det = a * d - b * c
+        if det != 0.0 and math.isfinite(det):  # an inf or NaN entry makes det inf or NaN
+            return np.array([[d / det, -b / det], [-c / det, a / det]])
+    elif np.isfinite(S).all():
+        return np.linalg.inv(S)
+    return scipy.linalg.inv(S)
+
+
 def ekf_update(
     x: np.ndarray, P: np.ndarray, y: np.ndarray, H: np.ndarray, R: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """EKF update with innovation ``y = residual(z, h(x))`` (Joseph form, as filterpy's `update`)."""
-    S = H @ P @ H.T + R
-    K = P @ H.T @ np.linalg.inv(S)
+    PHT = P @ H.T
+    K = PHT @ small_inverse(H @ PHT + R)
     I_KH = np.eye(len(x)) - K @ H
     return x + K @ y, _symmetric(I_KH @ P @ I_KH.T + K @ R @ K.T)  # P = (I-KH)P(I-KH)' + KRK'
 
@@ -295,6 +217,8 @@ class Track:
         model: the process model.
         rejects: consecutive gate refusals, per measurement source.
         last_d2: squared Mahalanobis distance of the last measurement offered.
+        ekf: the filterpy EKF holding ``x`` and ``P``; its ``y``, ``S``, ``SI``, ``z`` are those of the
+            last measurement offered, ``K``, ``x_prior``, ``P_prior`` of the last one accepted.
     """
 
     __slots__ = ("model", "params", "ekf", "t", "rejects", "last_d2", "_fq")
@@ -391,23 +315,20 @@ class Track:
             return Verdict.RESET
         x_pred, P_pred = self.predicted(t)
         Hm = H(x_pred) if callable(H) else H
-        h = hx if hx is not None else (lambda s: Hm @ s)
-
-        def residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-            y = np.subtract(a, b)
-            for i in angles:
-                y[i] = wrap_angle(float(y[i]))
-            return y
-
-        # filterpy's update computes the innovation y and S^-1 anyway: run it from the prediction,
-        # gate on its d2 = y' S^-1 y, and put the old state back if the gate refuses.
-        ekf, x_old, P_old = self.ekf, self.ekf.x, self.ekf.P
-        ekf.x, ekf.P = x_pred, P_pred
-        ekf.update(z, HJacobian=lambda _s: Hm, Hx=h, R=R, residual=residual)
-        y = ekf.y
-        self.last_d2 = float(y @ ekf.SI @ y)
+        # filterpy's update (module doc), split at the gate: the innovation y, S and S^-1 first
+        # (d2 = y' S^-1 y needs nothing more), the gain and the Joseph-form covariance only for a
+        # measurement the gate lets through.
+        PHT = P_pred @ Hm.T
+        S = Hm @ PHT + R
+        SI = small_inverse(S)
+        y = np.subtract(z, hx(x_pred) if hx is not None else Hm @ x_pred)
+        for i in angles:
+            y[i] = wrap_angle(float(y[i]))
+        ekf = self.ekf
+        ekf.y, ekf.S, ekf.SI, ekf.z = y, S, SI, z  # diagnostics of the last measurement offered
+        ekf._log_likelihood = ekf._likelihood = ekf._mahalanobis = None  # filterpy: recompute from y, S
+        self.last_d2 = float(y @ SI @ y)
         if not (self.last_d2 <= gate_threshold(len(z), self.params.gate_probability)):
-            ekf.x, ekf.P = x_old, P_old
             self.rejects[source] = self.rejects.get(source, 0) + 1
             if reinit is not None and self.rejects[source] >= self.params.reinit_after_rejects:
                 x0, P0 = reinit()
@@ -416,8 +337,12 @@ class Track:
                 self.rejects = {}
                 return Verdict.RESET
             return Verdict.GATED
+        K = PHT @ SI
+        I_KH = _EYE[self.model.dim] - K @ Hm
+        P_post = I_KH @ P_pred @ I_KH.T + K @ R @ K.T  # P = (I-KH)P(I-KH)' + KRK' (filterpy's order)
         self.rejects[source] = 0
-        ekf.x_prior, ekf.P_prior = x_pred, P_pred
+        ekf.K, ekf.x_prior, ekf.P_prior = K, x_pred, P_pred
         self.t = max(self.t, t)
-        self._set(np.asarray(ekf.x, dtype=float).reshape(-1), _symmetric(ekf.P))
+        self._set(x_pred + K @ y, _symmetric(P_post))
+        ekf.x_post, ekf.P_post = ekf.x, ekf.P  # filterpy copies; nothing here mutates them in place
         return Verdict.ACCEPTED
