@@ -1,4 +1,4 @@
-"""The batch field's neighbour search and its Verlet-list evaluator (tugswarm/core/field_batch.py).
+"""The batch field's neighbour search and its Verlet-list evaluator (core/field_pairs.py, field_batch.py).
 
 The search must return exactly the pairs a brute-force loop over all pairs finds with the same
 arithmetic (grid path, all-pairs path for small N, KD-tree fallback for sparse swarms), and
@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tugswarm.core import field_batch
+from tugswarm.core import field_pairs
 from tugswarm.core.field_batch import BatchField, neighbour_pairs, potential_batch
 from tugswarm.field import FieldParams, Hull, potential
 
@@ -105,14 +105,14 @@ def test_grid_and_tree_find_the_same_candidates() -> None:
     rng = np.random.default_rng(8)
     pos = rng.uniform(-20.0, 20.0, size=(3000, 2))
     x, y = np.ascontiguousarray(pos[:, 0]), np.ascontiguousarray(pos[:, 1])
-    assert field_batch._grid_candidates(x, y, 1.3) is not None  # the grid path, not the fallback
-    i, j = field_batch._candidates(x, y, 1.3)
+    assert field_pairs._grid_candidates(x, y, 1.3) is not None  # the grid path, not the fallback
+    i, j = field_pairs.candidate_pairs(x, y, 1.3)
     raw = cKDTree(pos).query_pairs(1.3, output_type="ndarray")
     order = np.lexsort((raw[:, 1], raw[:, 0]))
     assert np.array_equal(i, raw[order, 0]) and np.array_equal(j, raw[order, 1])
     assert len(i) > 5000
     sparse = _layout("sparse", 300, rng, 1.0)
-    assert field_batch._grid_candidates(sparse[:, 0].copy(), sparse[:, 1].copy(), 1.0) is None
+    assert field_pairs._grid_candidates(sparse[:, 0].copy(), sparse[:, 1].copy(), 1.0) is None
 
 
 def test_batch_agrees_with_one_robot_on_a_large_swarm() -> None:
@@ -188,3 +188,25 @@ def test_verlet_field_validates_its_input() -> None:
         field([[0.0, np.nan]])
     phi, grad = field(np.zeros((0, 2)))
     assert phi.shape == (0,) and grad.shape == (0, 2)
+
+
+def test_projection_into_kept_scratch_equals_the_allocating_one() -> None:
+    """Hull._project_arrays with reused buffers (BatchField's): same bits, nothing stale leaks
+    from a previous, larger or smaller call."""
+    rng = np.random.default_rng(12)
+    hull = Hull(np.array([[3.0, 0.0], [0.0, 2.0], [-3.0, 0.5], [-1.0, -2.0]]))
+    kept: dict[tuple[str, object], np.ndarray] = {}
+
+    def scratch(name: str, dtype: object) -> np.ndarray:
+        if (name, dtype) not in kept or len(kept[name, dtype]) < n:
+            kept[name, dtype] = np.empty(2 * n, dtype)
+        return kept[name, dtype][:n]
+
+    for n in (500, 50, 800, 3):
+        pts = rng.uniform(-5.0, 5.0, size=(n, 2))
+        pts[: min(n, 4)] = hull.vertices[: min(n, 4)]  # exactly on the outline
+        x, y = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+        want = hull._project_arrays(x, y)
+        got = hull._project_arrays(x, y, scratch)
+        for g, w in zip(got, want, strict=True):
+            assert g.dtype == w.dtype and g.tobytes() == w.tobytes()

@@ -18,6 +18,7 @@ and ``d rbar / d p = 0`` outside the hull). The signed distance is ``+|p - rbar|
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -276,47 +277,94 @@ class Hull:
         )
 
     # ----------------------------------------------------------------- batch (numpy)
-    def _project_arrays(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
+    def _project_arrays(
+        self, x: np.ndarray, y: np.ndarray, scratch: Callable[[str, Any], np.ndarray] | None = None
+    ) -> tuple[np.ndarray, ...]:
         """Hot path, batch: ``(qx, qy, on_edge, index, tx, ty, sd)`` as (N,) arrays.
 
         Same arithmetic as :meth:`_project_xy`, so equal bit for bit. Written with one pass per
         edge over (N,) arrays and arithmetic instead of masked assignment (both ~5x faster in
-        numpy than (N, K) temporaries or ``np.where`` on random masks).
+        numpy than (N, K) temporaries or ``np.where`` on random masks), in place: with
+        ``scratch(name, dtype)`` returning reusable (N,) arrays (the batch field's workspace) it
+        allocates nothing, and the results live in those arrays.
         """
-        best = idx = outside = None
+        n = len(x)
+
+        def buf(name: str, dtype: Any = np.float64) -> np.ndarray:
+            return np.empty(n, dtype) if scratch is None else scratch("project." + name, dtype)
+
+        def square_sum(a: np.ndarray, b: np.ndarray) -> None:  # a = a * a + b * b
+            a *= a
+            b *= b
+            a += b
+
+        rx, ry, s, tmp, best, cross = (buf(k) for k in ("rx", "ry", "s", "tmp", "best", "cross"))
+        idx = buf("idx", np.intp)
+        closer = buf("closer", np.bool_)
         for i, (ax, ay, _, _, ex, ey, length) in enumerate(self._edges):
-            rx = x - ax
-            ry = y - ay
-            out = rx * ey - ry * ex > 0.0
-            s = rx * ex + ry * ey
-            sc = np.minimum(np.maximum(s, 0.0), length)
-            dx = rx - sc * ex
-            dy = ry - sc * ey
-            dist2 = dx * dx + dy * dy
-            if best is None:
-                best, outside = dist2, out
-                idx = np.zeros(len(x), dtype=np.intp)
+            np.subtract(x, ax, out=rx)
+            np.subtract(y, ay, out=ry)
+            # (p - a) . outward normal; p is outside iff the largest over the edges is > 0
+            np.multiply(rx, ey, out=tmp)
+            np.multiply(ry, ex, out=s)
+            tmp -= s
+            if i == 0:
+                cross, tmp = tmp, cross
             else:
-                closer = dist2 < best  # strict: the first minimum wins, as in _project_xy
-                idx += closer * (i - idx)
-                np.minimum(best, dist2, out=best)
-                outside |= out
+                np.maximum(cross, tmp, out=cross)
+            np.multiply(rx, ex, out=s)
+            np.multiply(ry, ey, out=tmp)
+            s += tmp
+            np.clip(s, 0.0, length, out=s)
+            np.multiply(s, ex, out=tmp)  # foot: dx = rx - sc ex, dy = ry - sc ey
+            rx -= tmp
+            np.multiply(s, ey, out=tmp)
+            ry -= tmp
+            square_sum(rx, ry)
+            if i == 0:
+                best, rx = rx, best
+                idx.fill(0)
+            else:
+                np.less(rx, best, out=closer)  # strict: the first minimum wins, as in _project_xy
+                np.copyto(idx, i, where=closer)
+                np.minimum(best, rx, out=best)
         vx, vy, tx_all, ty_all, lengths = self._columns
-        ax, ay, tx, ty = vx[idx], vy[idx], tx_all[idx], ty_all[idx]
-        s = (x - ax) * tx + (y - ay) * ty  # the winner's s, recomputed with the loop's arithmetic
-        lo = s <= 0.0
-        hi = s >= lengths[idx]
-        on_edge = ~(lo | hi)
+        tx, ty = buf("tx"), buf("ty")
+        np.take(tx_all, idx, out=tx)
+        np.take(ty_all, idx, out=ty)
+        np.take(vx, idx, out=rx)
+        np.subtract(x, rx, out=s)  # the winner's s, recomputed with the loop's arithmetic
+        s *= tx
+        np.take(vy, idx, out=ry)
+        np.subtract(y, ry, out=tmp)
+        tmp *= ty
+        s += tmp
+        lo, hi, on_edge = buf("lo", np.bool_), buf("hi", np.bool_), buf("on_edge", np.bool_)
+        np.less_equal(s, 0.0, out=lo)
+        np.take(lengths, idx, out=tmp)
+        np.greater_equal(s, tmp, out=hi)
+        np.logical_not(np.logical_or(lo, hi, out=on_edge), out=on_edge)
         # rbar: a + s t on the edge, exactly a at lo, exactly the next vertex at hi (its s = 0)
-        index = idx + hi
-        step = s * on_edge
-        qx = vx[index] + step * tx
-        qy = vy[index] + step * ty
-        index[index == len(self._edges)] = 0
-        dx = x - qx
-        dy = y - qy
-        dist = np.sqrt(dx * dx + dy * dy)
-        sd = dist * (2.0 * outside - 1.0)
+        index = buf("index", np.intp)
+        np.add(idx, hi, out=index)
+        s *= on_edge
+        qx, qy = buf("qx"), buf("qy")
+        np.take(vx, index, out=qx)
+        np.multiply(s, tx, out=tmp)
+        qx += tmp
+        np.take(vy, index, out=qy)
+        np.multiply(s, ty, out=tmp)
+        qy += tmp
+        np.equal(index, len(self._edges), out=lo)
+        np.copyto(index, 0, where=lo)
+        np.subtract(x, qx, out=rx)
+        np.subtract(y, qy, out=ry)
+        square_sum(rx, ry)
+        sd = buf("sd")
+        np.sqrt(rx, out=sd)
+        np.multiply(np.greater(cross, 0.0, out=lo), 2.0, out=tmp)  # 2 outside - 1
+        tmp -= 1.0
+        sd *= tmp
         return qx, qy, on_edge, index, tx, ty, sd
 
     def closest_boundary_points(self, points: Any) -> BoundaryProjection:
