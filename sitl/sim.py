@@ -24,6 +24,7 @@ import numpy as np
 from sitl.ahrs import Ahrs
 from sitl.autopilot import Autopilot
 from sitl.barge import BargeParams
+from sitl.contact import ContactParams
 from sitl.environment import EnvironmentParams
 from sitl.params import AutopilotParams, ParamTable
 from sitl.sensors import BARGE
@@ -109,6 +110,8 @@ class Sim:
         barge = (cfg.barge.start_xy_m[0], cfg.barge.start_xy_m[1], math.radians(cfg.barge.start_yaw_deg))
         world = World.create(tug_start_poses=poses, barge_start_pose=barge,
                              barge_params=BargeParams.flat_box(cfg.hull), env_params=opts.environment,
+                             # the workspace incidents use the fleet's workspace, not the 8 m default
+                             contact_params=ContactParams(workspace_radius_m=cfg.field.workspace_radius),
                              seed=cfg.fleet.seed if seed is None else seed, physics_hz=cfg.sitl.physics_hz)
         return cls(world, cfg.origin, [t.sysid for t in cfg.tugs] + [cfg.barge.sysid], opts)
 

@@ -82,8 +82,13 @@ def _run_lockstep(cfg: FleetConfig, run_dir: Path, stop: Any, out: TextIO, show_
     wall0 = time.monotonic()
     engine = Lockstep(cfg, run_dir, LockstepOptions(epoch_offset_s=time.time(), git_describe=git_describe()))
 
+    last = [-1.0]
+
     def status(monitor: Any, t: float) -> None:
-        if show_status:
+        # about once a wall second, but only when the truth moved on (a slow big fleet: no repeats)
+        truth_t = monitor.truth.t if monitor.truth is not None else 0.0
+        if show_status and truth_t > last[0]:
+            last[0] = truth_t
             print(f"[launch] {monitor.line(t)}", file=out, flush=True)
 
     outcome = engine.run(stop=lambda: bool(stop), on_status=status, wall=time.monotonic)
