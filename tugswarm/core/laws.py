@@ -22,14 +22,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tugswarm.core.field import potential_batch
+# The reference's private evaluation over a given pair list: grouping only changes which pairs exist, so
+# reusing it keeps the arithmetic identical to potential_batch (a rename there fails the import loudly).
+from tugswarm.core.field_batch import _QUERY_SLACK, _field, _in_range, _Scratch
+from tugswarm.core.field_pairs import candidate_pairs
 from tugswarm.core.field_params import FieldParams
-from tugswarm.core.field_terms import (
-    BETA_COLLISION,
-    distance_term_from,
-    grasp_term_from,
-    obstacle_function,
-    pair_cost,
-)
 from tugswarm.core.geometry import Hull
 
 __all__ = [
@@ -78,44 +75,41 @@ def saturate(velocity: NDArray[np.float64], speed_limit_mps: Any) -> NDArray[np.
     return velocity * scale[:, None]
 
 
+def _group_candidates(x: NDArray[np.float64], y: NDArray[np.float64], gid: NDArray[np.int64],
+                      cut: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Candidate pairs ``i < j`` (sorted by ``(i, j)``) closer than ``cut`` within each group.
+
+    The search runs on a copy in which the groups are laid out on a square lattice, a lattice step apart
+    that exceeds the groups' extent plus ``cut``, so no pair of different groups is ever closer than
+    ``cut`` there; only the candidates are taken from it (the field recomputes every distance from the
+    true positions), and a same-group filter makes the separation a belt-and-braces matter.
+    """
+    groups = int(gid.max()) + 1 if len(gid) else 1
+    extent = float(max(np.abs(x).max(initial=0.0), np.abs(y).max(initial=0.0)))
+    step = 2.0 * extent + 1.01 * cut + 1.0
+    side = int(np.ceil(np.sqrt(groups)))
+    sx = x + (gid % side) * step
+    sy = y + (gid // side) * step
+    i, j = candidate_pairs(np.ascontiguousarray(sx), np.ascontiguousarray(sy), cut)
+    same = gid[i] == gid[j]
+    if not np.all(same):
+        i, j = i[same], j[same]
+    return i, j
+
+
 def grouped_pairs(
     positions: NDArray[np.float64], groups: NDArray[np.int64], params: FieldParams
 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Pairs ``i < j`` of the same group whose clearance is below ``ds``, sorted by ``(i, j)``.
 
     Same contract as :func:`tugswarm.core.field.neighbour_pairs` (which it equals for one group), with
-    ``dx, dy, dist`` computed from the true positions. The search itself runs on a copy in which group
-    ``g`` is shifted by ``g`` times a stride far larger than the workspace plus the sensing range, so a
-    KD-tree only ever returns pairs within one group.
+    ``dx, dy, dist`` computed from the true positions.
     """
-    from scipy.spatial import cKDTree  # imported here: only the batch path needs it
-
     p = np.asarray(positions, dtype=float)
-    gid = np.asarray(groups, dtype=np.int64)
-    n = len(p)
-    empty = np.zeros(0, dtype=np.int64)
-    if n < 2:
-        return empty, empty, np.zeros(0), np.zeros(0), np.zeros(0)
-    reach = params.neighbour_range
-    extent = float(np.max(np.abs(p))) if n else 0.0
-    stride = 4.0 * (extent + reach) + 1.0
-    shifted = p.copy()
-    shifted[:, 0] += gid * stride
-    tree = cKDTree(shifted, balanced_tree=False, compact_nodes=False)
-    raw = tree.query_pairs(reach * (1.0 + 1e-9) + 1e-9 * stride * (gid.max() + 1), output_type="ndarray")
-    if len(raw) == 0:
-        return empty, empty, np.zeros(0), np.zeros(0), np.zeros(0)
-    raw = raw[gid[raw[:, 0]] == gid[raw[:, 1]]]
-    lo = np.minimum(raw[:, 0], raw[:, 1]).astype(np.int64)
-    hi = np.maximum(raw[:, 0], raw[:, 1]).astype(np.int64)
-    key = np.sort(lo * n + hi)
-    i = key // n
-    j = key - i * n
-    dx = p[i, 0] - p[j, 0]
-    dy = p[i, 1] - p[j, 1]
-    dist = np.sqrt(dx * dx + dy * dy)
-    keep = dist - 2.0 * params.robot_radius < params.ds
-    return i[keep], j[keep], dx[keep], dy[keep], dist[keep]
+    x, y = np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1])
+    i, j = _group_candidates(x, y, np.asarray(groups, dtype=np.int64),
+                             params.neighbour_range * (1.0 + _QUERY_SLACK))
+    return tuple(np.array(a) for a in _in_range(x, y, i, j, params))  # type: ignore[return-value]
 
 
 def grouped_potential(
@@ -124,63 +118,20 @@ def grouped_potential(
     """``phi_i`` and ``grad_i phi_i`` for many independent trials flattened into one (M, 2) array.
 
     With ``groups=None`` this is :func:`tugswarm.core.field.potential_batch` itself. With ``groups`` (M,)
-    it repeats that function's composition of the field terms (same operations, same order) over the
-    pairs of :func:`grouped_pairs`, so each group's rows equal ``potential_batch`` of that group alone;
-    ``tests/core/test_laws.py`` checks the equality to 1e-12 against the reference.
+    the reference's own evaluation of the field terms runs over the pairs of :func:`grouped_pairs` (robots
+    of different groups never see each other), so each group's rows equal ``potential_batch`` of that group
+    alone, bit for bit (``tests/core/test_laws.py``).
     """
     if groups is None:
         return potential_batch(positions, hull, params)
     p = np.asarray(positions, dtype=float)
     if p.ndim != 2 or p.shape[1] != 2 or not np.all(np.isfinite(p)):
         raise ValueError(f"positions: must be a finite (M, 2) array, got shape {p.shape}")
-    n = len(p)
-    rho, ds = params.robot_radius, params.ds
-    x, y = p[:, 0], p[:, 1]
-    rn = np.sqrt(x * x + y * y)
-    b0, db0 = obstacle_function(params.workspace_radius - rn - rho, ds)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s0 = np.where((rn > 0.0)[:, None], -p / rn[:, None], 0.0)
-        ratio0 = np.where(b0 > 0.0, db0 / b0, 0.0)
-    proj = hull.closest_boundary_points(p)
-    h, grad_h = distance_term_from(p, proj, rho)
-    g, grad_g = grasp_term_from(proj, hull.r_max)
-
-    i, j, dx, dy, dist = grouped_pairs(p, np.asarray(groups, dtype=np.int64), params)
-    d = dist - 2.0 * rho
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sx = np.where(dist > 0.0, dx / dist, 0.0)
-        sy = np.where(dist > 0.0, dy / dist, 0.0)
-    b, db = obstacle_function(d, ds)
-    c, dc = pair_cost(d, params.dmin, params.nu)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = np.where(b > 0.0, db / b, 0.0)
-
-    def both(w: np.ndarray) -> np.ndarray:
-        return np.bincount(i, w, n) + np.bincount(j, w, n)
-
-    def signed(w: np.ndarray) -> np.ndarray:
-        return np.bincount(i, w, n) - np.bincount(j, w, n)
-
-    beta = b0.copy()
-    np.multiply.at(beta, i, b)
-    np.multiply.at(beta, j, b)
-    gamma = h + both(c) + g
-    grad_gamma = grad_h + np.column_stack((signed(dc * sx), signed(dc * sy))) + grad_g
-    rsum = ratio0[:, None] * s0 + np.column_stack((signed(ratio * sx), signed(ratio * sy)))
-    bk = beta ** (1.0 / params.kappa)
-    damp = np.exp(-bk)
-    phi = gamma * damp
-    rep = gamma / params.kappa * bk
-    grad = damp[:, None] * (grad_gamma - rep[:, None] * rsum)
-    hit = beta < BETA_COLLISION
-    if np.any(hit):  # the reference's escape fallback for collision states
-        esc = (1.0 - b0)[:, None] * s0 + np.column_stack((signed((1.0 - b) * sx), signed((1.0 - b) * sy)))
-        norm = np.sqrt(esc[:, 0] * esc[:, 0] + esc[:, 1] * esc[:, 1])
-        mag = np.sqrt(grad_gamma[:, 0] ** 2 + grad_gamma[:, 1] ** 2) + gamma / ds
-        with np.errstate(invalid="ignore", divide="ignore"):
-            escape = np.where((norm > 0.0)[:, None], -mag[:, None] * (esc / norm[:, None]), grad_gamma)
-        grad = np.where(hit[:, None], escape, grad)
-    return phi, grad
+    x, y = np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1])
+    i, j = _group_candidates(x, y, np.asarray(groups, dtype=np.int64),
+                             params.neighbour_range * (1.0 + _QUERY_SLACK))
+    work = _Scratch()
+    return _field(x, y, hull, params, _in_range(x, y, i, j, params, work), work)
 
 
 @dataclass(frozen=True, slots=True)
