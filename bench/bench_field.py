@@ -1,8 +1,11 @@
-"""Benchmark of the field: one robot (a daemon's call) and the batch (a simulation's call).
+"""Benchmark of the field: one robot (a daemon's call), the batch (a simulation's call) and the
+batch inside a simulation loop (Verlet list).
 
 Run: ``python bench/bench_field.py [--quick]``. Prints medians of repeated measurements, both wall
 clock and process CPU time: the machine is shared, and CPU time is the less noisy of the two when
-other jobs compete for the cores. Not a test; nothing here asserts a speed.
+other jobs compete for the cores. Also minor page faults per call: on a VM each costs ~2 us, and
+fresh numpy temporaries fault once glibc has given heap memory back to the kernel, so the count
+explains much of the run-to-run spread. Not a test; nothing here asserts a speed.
 
 1. ``potential`` for one robot with 8 neighbours, all within ds (two of them inside dmin), against
    a plain per-robot numpy implementation of the same formulas measured in the same run (checked
@@ -10,19 +13,29 @@ other jobs compete for the cores. Not a test; nothing here asserts a speed.
 2. ``potential_batch`` robot-steps per second at N = 20, 1 000, 10 000, 100 000, robots uniform in
    a square sized for a mean of ~6 neighbours within ds (the measured mean is printed), and
    ``N x potential`` at N = 1 000 for comparison.
+3. The neighbour search alone at N = 10 000: the cell list against ``scipy.spatial.cKDTree``
+   (build + ``query_pairs``) in the same run.
+4. A simulation: ``u = -k grad phi`` limited to 0.5 m/s, dt = 0.05 s, from the same swarms, with
+   ``potential_batch`` at every step and with one :class:`BatchField` (Verlet list, rebuilt when a
+   robot has moved half the skin); robot-steps per second over the whole run (rebuilds included),
+   median of repeated runs. Both give the same trajectory, bit for bit (checked).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import resource
 import statistics
 import sys
 import time
 from collections.abc import Callable
 
 import numpy as np
+from scipy.spatial import cKDTree
 
+from tugswarm.core.field_batch import BatchField
+from tugswarm.core.field_pairs import candidate_pairs
 from tugswarm.field import FieldParams, Hull, neighbour_pairs, potential, potential_batch
 
 HULL = Hull.rectangle(2.0, 1.0)
@@ -78,17 +91,29 @@ def numpy_potential(
     return float(gamma * damp), damp * (grad_gamma - rep * grad_beta)
 
 
-def measure(fn: Callable[[], object], number: int, repeat: int) -> tuple[float, float]:
-    """Median seconds per call over ``repeat`` runs of ``number`` calls: (wall, cpu)."""
+def _faults() -> int:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
+def measure(fn: Callable[[], object], number: int, repeat: int) -> tuple[float, float, float]:
+    """Median seconds per call over ``repeat`` runs of ``number`` calls, and the mean number of
+    minor page faults per call: (wall, cpu, faults)."""
     fn()  # warm up
     walls, cpus = [], []
+    f0 = _faults()
     for _ in range(repeat):
         w0, c0 = time.perf_counter(), time.process_time()
         for _ in range(number):
             fn()
         walls.append((time.perf_counter() - w0) / number)
         cpus.append((time.process_time() - c0) / number)
-    return statistics.median(walls), statistics.median(cpus)
+    return statistics.median(walls), statistics.median(cpus), (_faults() - f0) / (number * repeat)
+
+
+def _limit(v: np.ndarray, vmax: float) -> np.ndarray:
+    """Rows of ``v`` scaled down to at most ``vmax`` in norm."""
+    speed = np.hypot(v[:, 0], v[:, 1])
+    return v * np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None]
 
 
 def swarm(n: int, rng: np.random.Generator, mean_neighbours: float = 6.0) -> np.ndarray:
@@ -112,8 +137,8 @@ def main(argv: list[str] | None = None) -> int:
     assert abs(fast[0] - slow[0]) <= 1e-12 * abs(slow[0])
     assert np.allclose(fast[1], slow[1], rtol=1e-12, atol=1e-12)
     number, repeat = int(4000 * scale) or 1, 9
-    one = measure(lambda: potential(x, nbrs, HULL, PAPER), number, repeat)
-    base = measure(lambda: numpy_potential(x, nbrs, HULL, PAPER), number // 4 or 1, repeat)
+    one = measure(lambda: potential(x, nbrs, HULL, PAPER), number, repeat)[:2]
+    base = measure(lambda: numpy_potential(x, nbrs, HULL, PAPER), number // 4 or 1, repeat)[:2]
     print("potential(), one robot, 8 neighbours within ds (median of %d x %d calls)" % (repeat, number))
     print(f"  {'':24s}{'wall us':>10s}{'cpu us':>10s}")
     print(f"  {'potential':24s}{one[0] * 1e6:10.1f}{one[1] * 1e6:10.1f}")
@@ -123,18 +148,19 @@ def main(argv: list[str] | None = None) -> int:
     # ---- batch
     print("\npotential_batch(), uniform swarm sized for ~6 neighbours within ds = 1 (paper params)")
     print(f"  {'N':>7s}{'nbrs':>7s}{'wall ms':>10s}{'cpu ms':>10s}{'steps/s wall':>15s}"
-          f"{'steps/s cpu':>14s}{'us/step cpu':>13s}")
-    per_step = {}
+          f"{'steps/s cpu':>14s}{'us/step cpu':>13s}{'faults':>9s}")
+    per_step, cases = {}, {}
     for n, number, repeat in ((20, 500, 9), (1000, 40, 9), (10_000, 6, 9), (100_000, 1, 5)):
         pos = swarm(n, rng)
         radius = float(np.max(np.linalg.norm(pos, axis=1))) + 0.5  # corner robots see the wall
         params = FieldParams(1.0, 0.25, 10.0, 2.0, 0.1, radius)
+        cases[n] = pos, params
         mean_nbrs = 2 * len(neighbour_pairs(pos, params)[0]) / n
-        wall, cpu = measure(lambda: potential_batch(pos, HULL, params),
-                            max(1, int(number * scale)), repeat)
+        wall, cpu, faults = measure(lambda: potential_batch(pos, HULL, params),
+                                    max(1, int(number * scale)), repeat)
         per_step[n] = cpu / n
         print(f"  {n:7d}{mean_nbrs:7.2f}{wall * 1e3:10.3f}{cpu * 1e3:10.3f}{n / wall:15.3g}"
-              f"{n / cpu:14.3g}{cpu / n * 1e6:13.3f}")
+              f"{n / cpu:14.3g}{cpu / n * 1e6:13.3f}{faults:9.0f}")
         if n == 1000:
             loop = measure(lambda: [potential(pos[i], np.delete(pos, i, 0), HULL, params)
                                     for i in range(n)], 1, 3)
@@ -142,6 +168,55 @@ def main(argv: list[str] | None = None) -> int:
                          f"{loop[1] / cpu:.0f}x the batch)")
     print(loop_note)
     print(f"  cost per robot-step, N = 1e5 vs 1e3 (cpu): {per_step[100_000] / per_step[1000]:.2f}x")
+
+    # ---- neighbour search alone
+    pos, params = cases[10_000]
+    px, py = np.ascontiguousarray(pos[:, 0]), np.ascontiguousarray(pos[:, 1])
+    cut = params.neighbour_range * (1.0 + 1e-9)
+
+    def kd_tree() -> np.ndarray:
+        tree = cKDTree(pos, balanced_tree=False, compact_nodes=False)
+        return tree.query_pairs(cut, output_type="ndarray")
+
+    print("\nneighbour search alone, N = 10000 (median of 9 x 5 calls)")
+    print(f"  {'':40s}{'wall ms':>10s}{'cpu ms':>10s}{'faults':>9s}")
+    grid = measure(lambda: candidate_pairs(px, py, cut), max(1, int(5 * scale)), 9)
+    tree = measure(kd_tree, max(1, int(5 * scale)), 9)
+    for name, (wall, cpu, faults) in (("cell list, sorted by (i, j)", grid),
+                                      ("cKDTree build + query_pairs, unsorted", tree)):
+        print(f"  {name:40s}{wall * 1e3:10.3f}{cpu * 1e3:10.3f}{faults:9.0f}")
+    print(f"  {'speed-up (cpu)':40s}{tree[1] / grid[1]:9.1f}x")
+
+    # ---- simulation loop
+    print("\nsimulation: u = -k grad phi (<= 0.5 m/s), dt = 0.05 s; robot-steps/s over whole runs")
+    print(f"  {'N':>7s}{'steps':>6s}{'':12s}{'wall ms/st':>11s}{'cpu ms/st':>10s}"
+          f"{'steps/s wall':>14s}{'steps/s cpu':>13s}{'faults/st':>10s}{'builds':>7s}")
+    for n, steps, repeat in ((1000, 60, 5), (10_000, 60, 5), (100_000, 20, 1)):
+        pos, params = cases[n]
+        steps = max(5, int(steps * scale))
+        ends, stats = {}, {}
+        for name in ("potential_batch", "BatchField"):
+            runs, builds = [], 0
+            for _ in range(repeat):
+                field = BatchField(HULL, params)
+                f0, w0, c0 = _faults(), time.perf_counter(), time.process_time()
+                p = pos
+                for _ in range(steps):
+                    grad = (potential_batch(p, HULL, params) if name == "potential_batch"
+                            else field(p))[1]
+                    p = p + 0.05 * _limit(-params.k * grad, 0.5)
+                runs.append((time.perf_counter() - w0, time.process_time() - c0, _faults() - f0))
+                builds = field.builds
+            ends[name] = p
+            wall = statistics.median(r[0] for r in runs) / steps
+            cpu = statistics.median(r[1] for r in runs) / steps
+            faults = statistics.median(r[2] for r in runs) / steps
+            stats[name] = cpu
+            print(f"  {n:7d}{steps:6d}  {name:16s}{wall * 1e3:9.3f}{cpu * 1e3:10.3f}"
+                  f"{n / wall:14.3g}{n / cpu:13.3g}{faults:10.0f}"
+                  f"{builds if name == 'BatchField' else '':>7}")
+        assert np.array_equal(ends["potential_batch"], ends["BatchField"])  # same trajectory
+        print(f"  {'':15s}BatchField speed-up (cpu): {stats['potential_batch'] / stats['BatchField']:.2f}x")
     return 0
 
 

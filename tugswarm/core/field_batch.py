@@ -247,9 +247,10 @@ def _terms(x: np.ndarray, y: np.ndarray, hull: Hull, params: FieldParams, i: np.
         return out
 
     def signed(k: np.ndarray, l: np.ndarray, v: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """``out = bincount(k, v) - bincount(l, v)``: s_ji = -s_ij."""
+        """``out = bincount(k, v) - bincount(l, v)``: s_ji = -s_ij. Complex ``v`` carries x and y
+        in one pass (complex + and - are the two float ones, so the bits are the same)."""
         accumulate(k, v, out)
-        out -= accumulate(l, v, robots("acc"))
+        out -= accumulate(l, v, robots("acc." + out.dtype.name, out.dtype))
         return out
 
     # Workspace wall (obstacle 0): only robots within ds of it see it.
@@ -331,8 +332,12 @@ def _terms(x: np.ndarray, y: np.ndarray, hull: Hull, params: FieldParams, i: np.
         accumulate(ic, c, acc2)
         acc2 += accumulate(jc, c, robots("acc"))
         gamma += acc2
-        gx += signed(ic, jc, dc * sx[near], acc2)
-        gy += signed(ic, jc, dc * sy[near], acc2)
+        vc = np.empty(near.size, dtype=np.complex128)
+        np.multiply(dc, sx[near], out=vc.real)
+        np.multiply(dc, sy[near], out=vc.imag)
+        sc = signed(ic, jc, vc, robots("rc", np.complex128))
+        gx += sc.real
+        gy += sc.imag
 
     rq, gm = robots("rq"), robots("gm")
     np.multiply(qx, qx, out=rq)
@@ -356,11 +361,11 @@ def _terms(x: np.ndarray, y: np.ndarray, hull: Hull, params: FieldParams, i: np.
 
     np.multiply.at(beta, i, b)
     np.multiply.at(beta, j, b)
-    rx, ry = robots("rx"), robots("ry")
-    np.multiply(ratio, sx, out=u)
-    signed(i, j, u, rx)
-    np.multiply(ratio, sy, out=u)
-    signed(i, j, u, ry)
+    vc = work("vc", m, np.complex128)
+    np.multiply(ratio, sx, out=vc.real)
+    np.multiply(ratio, sy, out=vc.imag)
+    rc = signed(i, j, vc, robots("rc", np.complex128))
+    rx, ry = rc.real, rc.imag
     if wall.size:
         w_ratio = np.where(w_b > 0.0, w_db / w_b, 0.0)
         rx[wall] += w_ratio * w_sx
