@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from tugswarm.config import parse_config
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
-from tugswarm.core.law_capture import CaptureLaw
+from tugswarm.core.law_capture import CaptureLaw, safety_filter
 from tugswarm.core.law_capture_arcs import arc_coordinates, blocked_half_widths, boundary_at, sees_blockers
 from tugswarm.core.laws import LAWS, PaperLaw, make_law
 from tugswarm.core.swarm import SwarmParams, random_starts, simulate
@@ -211,6 +211,40 @@ def test_filtered_velocity_keeps_every_clearance_through_an_euler_step(seed: int
         ok = (d - 2 * rho >= c_safe - 1e-12) | (d >= d0 - 1e-12)  # a pair already closer may only open up
         assert ok.all()
         assert np.all(hull.signed_distance(q) - rho >= -law.dock_speed_mps * dt - 1e-12)
+
+
+@settings(derandomize=True, max_examples=100, deadline=None)
+@given(st.integers(0, 100_000))
+def test_safety_filter_is_feasible_and_no_worse_than_slowing_down(seed: int) -> None:
+    """Always feasible; never farther from the nominal than merely slowing it down; the nearest feasible
+    velocity when one constraint is violated. A robot squeezed between two neighbours (one exactly at
+    c_safe, b = 0) slides out instead of stopping (a standoff seen with 50 tugs)."""
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(1, 7))
+    ang = rng.uniform(0.0, 2.0 * np.pi, m)
+    a = np.column_stack((np.cos(ang), np.sin(ang)))
+    b = -rng.uniform(0.0, 1.0, m) * (rng.random(m) < 0.7)  # many exactly 0
+    u0 = rng.uniform(-2.0, 2.0, 2)
+    u = safety_filter(u0[None], np.zeros(m, dtype=np.int64), a, b, passes=3)[0]
+    assert np.all(a @ u >= b - 1e-9)
+    dots = a @ u0
+    scale = min([1.0] + [bk / dk for bk, dk in zip(b, dots) if dk < bk])
+    assert np.hypot(*(u - u0)) <= np.hypot(*(scale * u0 - u0)) + 1e-9
+    violated = dots < b
+    if violated.sum() == 1:
+        k = int(np.flatnonzero(violated)[0])
+        nearest = u0 + (b[k] - dots[k]) * a[k]
+        if np.all(a @ nearest >= b - 1e-9):
+            assert np.allclose(u, nearest)
+
+
+def test_squeezed_robot_slides_out() -> None:
+    # below: an attached neighbour exactly at c_safe (b = 0); above-left: a free one; nominal: to the left
+    a = np.array([[0.181, 0.983], [0.207, -0.978], [0.787, 0.618]])
+    a /= np.hypot(*a.T)[:, None]
+    b = np.array([0.0, -0.434, -1.96])
+    u = safety_filter(np.array([[-2.625, 0.54]]), np.zeros(3, dtype=np.int64), a, b, passes=3)[0]
+    assert np.all(a @ u >= b - 1e-12) and u[0] < -1.0
 
 
 def test_small_random_swarms_never_collide_and_keep_the_spacing() -> None:

@@ -117,7 +117,7 @@ class CaptureLaw:
     """Right of way: within ``c_safe`` + this (in units of ``dmin + 2 rho``) of a free robot ahead in the
     order, a robot moving towards it backs off instead; 0 = never."""
     passes: int = 3
-    """Projection passes of the safety filter before the exact scale-back."""
+    """Cyclic projection passes of the safety filter's fallback."""
     name: str = "capture"
 
     def __post_init__(self) -> None:
@@ -271,11 +271,13 @@ class CaptureLaw:
 
 def safety_filter(u: NDArray[np.float64], robot: NDArray[np.int64], a: NDArray[np.float64], b: NDArray[np.float64],
                   passes: int) -> NDArray[np.float64]:
-    """Velocities close to ``u`` (M, 2) that satisfy every half-plane ``a_k . u_robot_k >= b_k``.
+    """The velocities nearest to ``u`` (M, 2) that satisfy every half-plane ``a_k . u_robot_k >= b_k``.
 
-    ``passes`` rounds of cyclic projection onto the violated half-planes, then an exact scale-back: the
-    largest ``lambda`` in [0, 1] with ``lambda u`` feasible (it exists when every ``b_k <= 0``, i.e. in every
-    safe state; a robot already inside a margin gets the projection's best effort, which moves it out).
+    A robot whose nominal violates a half-plane gets the exact solution of its 2-D quadratic programme: the
+    optimum lies on one constraint line or at the crossing of two, one of them violated by the nominal
+    (all such candidates are enumerated; cyclic projection is the fallback). Then an exact scale-back: the largest ``lambda`` in [0, 1]
+    with ``lambda u`` feasible, which exists when every ``b_k <= 0``, i.e. in every safe state (a robot
+    already inside a margin gets the best effort, which moves it out).
     """
     n = len(u)
     if len(robot) == 0:
@@ -286,16 +288,55 @@ def safety_filter(u: NDArray[np.float64], robot: NDArray[np.int64], a: NDArray[n
     width = int(slot.max()) + 1
     ax, ay, bb = np.zeros((n, width)), np.zeros((n, width)), np.full((n, width), -_BIG)
     ax[robot, slot], ay[robot, slot], bb[robot, slot] = a[:, 0], a[:, 1], b
+    u0 = u
     u = u.copy()
-    for _ in range(passes):
-        for m in range(width):
-            fix = np.maximum(bb[:, m] - (ax[:, m] * u[:, 0] + ay[:, m] * u[:, 1]), 0.0)
-            u[:, 0] += fix * ax[:, m]
-            u[:, 1] += fix * ay[:, m]
+    hard = np.flatnonzero((ax * u[:, 0:1] + ay * u[:, 1:2] < bb).any(axis=1))
+    if len(hard):
+        h_ax, h_ay, h_bb = ax[hard], ay[hard], bb[hard]
+        guess = u[hard]
+        for _ in range(passes):  # cyclic projection: the fallback if enumeration finds nothing (rounding)
+            for m in range(width):
+                fix = np.maximum(h_bb[:, m] - (h_ax[:, m] * guess[:, 0] + h_ay[:, m] * guess[:, 1]), 0.0)
+                guess = guess + fix[:, None] * np.column_stack((h_ax[:, m], h_ay[:, m]))
+        u[hard] = _exact_qp(u0[hard], h_ax, h_ay, h_bb, guess)
     dot = ax * u[:, 0:1] + ay * u[:, 1:2]
-    short = dot < bb
+    short = dot < bb - 1e-12  # rounding of an exact solution on a line through the origin is not a violation
     ratio = np.where(short, bb / np.where(short, dot, -1.0), 1.0)
     return u * np.clip(ratio.min(axis=1), 0.0, 1.0)[:, None]
+
+
+def _exact_qp(u0: NDArray[np.float64], ax: NDArray[np.float64], ay: NDArray[np.float64], bb: NDArray[np.float64],
+              fallback: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``argmin |u - u0|^2`` s.t. ``ax u_x + ay u_y >= bb`` (rows: robots, columns: constraints), by enumeration."""
+    # 0 is feasible, so the optimum lies within |u0| of u0: half-planes whose line misses that disc never
+    # bind and are dropped, which leaves a handful per robot
+    gap = bb - (ax * u0[:, 0:1] + ay * u0[:, 1:2])
+    relevant = -gap <= np.hypot(u0[:, 0], u0[:, 1])[:, None] + 1e-12
+    keep = max(int(relevant.sum(axis=1).max()), 1)
+    cols = np.argsort(~relevant, axis=1, kind="stable")[:, :keep]
+    rows = np.arange(len(u0))[:, None]
+    live = relevant[rows, cols]
+    ax, ay = np.where(live, ax[rows, cols], 0.0), np.where(live, ay[rows, cols], 0.0)
+    bb, gap = np.where(live, bb[rows, cols], -_BIG), np.where(live, gap[rows, cols], -_BIG)
+    h, w = ax.shape
+    cands = [u0[:, None, :], u0[:, None, :] + (np.maximum(gap, 0.0))[..., None] * np.stack((ax, ay), axis=-1)]
+    ii, jj = np.triu_indices(w, k=1)
+    if len(ii):
+        a1x, a1y, b1 = ax[:, ii], ay[:, ii], bb[:, ii]
+        a2x, a2y, b2 = ax[:, jj], ay[:, jj], bb[:, jj]
+        det = a1x * a2y - a1y * a2x
+        ok = np.abs(det) > 1e-12
+        sdet = np.where(ok, det, 1.0)
+        cx = np.where(ok, (b1 * a2y - b2 * a1y) / sdet, np.nan)
+        cy = np.where(ok, (a1x * b2 - a2x * b1) / sdet, np.nan)
+        cands.append(np.stack((cx, cy), axis=-1))
+    c = np.concatenate(cands, axis=1)  # (h, C, 2)
+    slack = ax[:, None, :] * c[..., 0:1] + ay[:, None, :] * c[..., 1:2] - bb[:, None, :]  # (h, C, w)
+    feasible = np.all(slack >= -1e-12, axis=2) & np.all(np.isfinite(c), axis=2)
+    cost = np.where(feasible, ((c - u0[:, None, :]) ** 2).sum(axis=2), np.inf)
+    best = np.argmin(cost, axis=1)
+    rows = np.arange(h)
+    return np.where(np.isfinite(cost[rows, best])[:, None], c[rows, best], fallback)
 
 
 if "capture" not in LAWS:  # registered on import; laws.py imports this module at its end

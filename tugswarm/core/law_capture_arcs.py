@@ -94,26 +94,29 @@ def sees_blockers(hull: Hull, normal: NDArray[np.float64], sd: NDArray[np.float6
     normal on the way) bounds the distance: ``d <= sqrt((X + sd Theta)^2 + (sd - h)^2)``
     (tests/core/test_law_capture.py checks the bound on random convex hulls). The bound only shrinks while
     the robot travels along its lane towards the point, so a verified point stays verified. When the
-    blocked arc reaches back past the robot's own projection, that end is bounded the same way.
+    blocked arc reaches back past the robot's own projection, that end is bounded from the point itself,
+    which does not change along the way either.
     """
     point, edge, offset = boundary_at(hull, s + x)
     ahead, behind = blocked_half_widths(hull, edge, offset, point, radius)
     far, near = (ahead, behind) if direction > 0 else (behind, ahead)
     ok = _within(hull, normal, sd, s, np.abs(x) + far, direction, robot_radius, height, reach)
-    # the blocked arc may also reach back past the robot's own projection: bound that end too
+    # the blocked arc may also reach back past the robot's own projection. Its blockers there lie between
+    # the robot and the far side of the point, so bound them as seen from the point itself (the turning from
+    # the point covers the robot's): the same bound all along the robot's way to the point
     back = near > np.abs(x)
     if back.any():
-        ok &= ~back | _within(hull, normal, sd, s, near - np.abs(x), -direction, robot_radius, height, reach)
+        n_point = hull.normals[edge]
+        ok &= ~back | _within(hull, n_point, sd, s + x, near, -direction, robot_radius, height, reach)
     return ok
 
 
 def _within(hull: Hull, normal: NDArray[np.float64], sd: NDArray[np.float64], s: NDArray[np.float64],
             arc: NDArray[np.float64], direction: int, robot_radius: float, height: float,
             reach: float) -> NDArray[np.bool_]:
-    """The unrolled bound of :func:`sees_blockers` for blockers at most ``arc`` away in ``direction``."""
-    _, k_far, off_far = boundary_at(hull, s + direction * arc)
-    if direction < 0:  # walking clockwise onto a vertex, the far side is the previous edge
-        k_far = np.where(off_far <= 0.0, (k_far - 1) % len(hull.vertices), k_far)
+    """The unrolled bound of :func:`sees_blockers` for blockers less than ``arc`` away in ``direction``."""
+    # blocked arcs are open: the normal that matters is the one just inside the end (no jump at a vertex)
+    _, k_far, _ = boundary_at(hull, s + direction * np.maximum(arc - 1e-9, 0.0))
     n_far = hull.normals[k_far]
     turn = np.arctan2(normal[:, 0] * n_far[:, 1] - normal[:, 1] * n_far[:, 0],
                       normal[:, 0] * n_far[:, 0] + normal[:, 1] * n_far[:, 1])
