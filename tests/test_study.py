@@ -34,6 +34,8 @@ def test_json_schema(capsys: pytest.CaptureFixture[str]) -> None:
     assert row["q_ratio"]["min"] <= row["q_ratio"]["median"] <= 1.0
     assert row["min_pair_distance"] > 0
     assert row["wall_time_s"] > 0
+    assert row["free_robots"]["count"] == round((1 - row["capture_rate"]) * 30)
+    assert 0.0 <= row["free_robots"]["projecting_on_a_vertex"] <= 1.0
 
 
 def test_every_law_runs_on_the_same_trials(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:

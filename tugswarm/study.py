@@ -84,8 +84,8 @@ def _quantiles(values: np.ndarray) -> dict[str, float | None]:
 
 
 def summarise(law: str, result: SwarmResult, starts: np.ndarray, cfg: FleetConfig, q_opt: float,
-              sim: SwarmParams) -> dict[str, Any]:
-    """One law's study row (the ``--json`` object)."""
+              sim: SwarmParams, final_velocities: np.ndarray) -> dict[str, Any]:
+    """One law's study row (the ``--json`` object); ``final_velocities`` (T, N, 2): the law at the end."""
     trials, robots = result.attached.shape
     grasp = result.time_to_grasp_s
     grasped = grasp[np.isfinite(grasp)]
@@ -112,6 +112,19 @@ def summarise(law: str, result: SwarmResult, starts: np.ndarray, cfg: FleetConfi
         "dt_s": sim.dt_s,
         "steps": int(result.steps),
     }
+    free = ~result.attached
+    if free.any():  # where the robots that never reached the hull ended, and how fast they still move
+        final = result.final_positions
+        proj = cfg.hull.closest_boundary_points(final.reshape(-1, 2))
+        on_vertex = ~proj.on_edge.reshape(trials, robots)
+        hull_d = cfg.hull.distance(final.reshape(-1, 2)).reshape(trials, robots)
+        speeds = np.hypot(*final_velocities.reshape(-1, 2).T).reshape(trials, robots)
+        row["free_robots"] = {
+            "count": int(free.sum()),
+            "projecting_on_a_vertex": float(on_vertex[free].mean()),
+            "hull_distance_m": _quantiles(hull_d[free]),
+            "speed_mps": _quantiles(speeds[free]),
+        }
     if sim.record_every == 1:  # every step recorded (--check-phi): is sum phi_i monotone in each trial?
         phi = result.phi_sum
         rises = np.diff(phi, axis=0)
@@ -144,7 +157,11 @@ def run_study(cfg: FleetConfig, trials: int, seed: int, laws: list[str], *,
         began, cpu = time.perf_counter(), time.process_time()
         result = simulate(starts, cfg.hull, cfg.field, law, sim)
         wall = time.perf_counter() - began
-        row = summarise(name, result, starts, cfg, q_opt, sim)
+        trials, robots = result.attached.shape
+        groups = np.repeat(np.arange(trials), robots) if trials > 1 else None
+        final_v = law.velocities(result.final_positions.reshape(-1, 2), result.attached.reshape(-1), cfg.hull,
+                                 cfg.field, groups)
+        row = summarise(name, result, starts, cfg, q_opt, sim, final_v.reshape(trials, robots, 2))
         row["seed"] = seed
         row["starts_digest"] = digest
         row["wall_time_s"] = wall
