@@ -53,11 +53,16 @@ def test_external_routers_or_no_router_flag_start_none() -> None:
     assert [s.name for s in plan(ext, "c", "r")][:1] == ["sitl"]
 
 
-def test_real_vehicles_no_sitl_and_monotonic_clock() -> None:
-    cfg = make_config(sitl__enabled=False)
+def test_real_vehicles_no_sitl_monotonic_clock_and_udpin_addresses_bind() -> None:
+    tugs = [{"id": "tug1", "sysid": 1, "start_xy_m": [0.0, 3.0], "mavlink": "udpin:0.0.0.0:14550"},
+            {"id": "tug2", "sysid": 2, "start_xy_m": [0.0, -3.0], "mavlink": "/dev/ttyUSB0:57600"}]
+    cfg = make_config(sitl__enabled=False, tugs=tugs, barge__mavlink="udp:127.0.0.1:14560",
+                      barge__vertices_m=[[1.0, -0.35], [1.0, 0.35], [-1.0, 0.35], [-1.0, -0.35]])
     specs = plan(cfg, "c", "r")
-    assert [s.name for s in specs] == ["barge", "tug1", "tug2", "tug3"]
-    assert all(s.argv[-1] == "monotonic" or "monotonic" in s.argv for s in specs)
+    assert [s.name for s in specs] == ["barge", "tug1", "tug2"]
+    assert all(s.argv[s.argv.index("--clock") + 1] == "monotonic" for s in specs)
+    assert Port("udp", "0.0.0.0", 14550) in specs[1].ports and Port("udp", "127.0.0.1", 14560) in specs[0].ports
+    assert all(p.proto == "tcp" for p in specs[2].ports)
 
 
 def test_port_clash_between_sitl_and_zenoh_is_refused_naming_both() -> None:

@@ -10,10 +10,11 @@
 A launch stops them in the reverse order: the tug daemons first, while the SITL (or the real
 autopilots) still listens to the HOLD each daemon sends on SIGTERM, the router last.
 
-Ports come from the config's two formulas and nothing else (the ap-swarm-launcher pattern, a pure
-argv/port planner apart from the supervisor): UDP ``sitl.base_port + sitl.port_stride * i`` for the
-SITL's endpoints (tug i, then the barge tracker at i = N) and the zenoh TCP ports of
-`tugswarm.zenoh_plan.listen_ports`. Every child is a ``python -m`` of this interpreter, so a launch
+Ports come from the config and nothing else (the ap-swarm-launcher pattern, a pure argv/port
+planner apart from the supervisor): UDP ``sitl.base_port + sitl.port_stride * i`` for the SITL's
+endpoints (tug i, then the barge tracker at i = N), the zenoh TCP ports of
+`tugswarm.zenoh_plan.listen_ports`, and the UDP port of any ``udpin:`` autopilot address (a real
+vehicle that calls the daemon). Every child is a ``python -m`` of this interpreter, so a launch
 needs nothing on ``PATH``. The children read the *resolved* config the launch wrote into the run
 directory (`config_path`), so every process runs on exactly the same values.
 
@@ -106,6 +107,15 @@ def _zenoh_ports(config: Any, role: str, index: int = 0) -> tuple[Port, ...]:
     return tuple(out)
 
 
+def _udpin_ports(address: str | None) -> tuple[Port, ...]:
+    """A ``udpin:``/``udp:`` autopilot address binds its port on this machine (a real vehicle calls in)."""
+    scheme, _, rest = (address or "").partition(":")
+    host, _, port = rest.rpartition(":")
+    if scheme in ("udpin", "udp") and port.isdigit():
+        return (Port("udp", host or "0.0.0.0", int(port)),)
+    return ()
+
+
 def _starts_router(config: Any) -> bool:
     z = config.zenoh
     return z.topology == "star" and z.start_router and not z.routers
@@ -143,10 +153,11 @@ def plan(config: Any, config_path: str, run_dir: str, options: LaunchOptions | N
         specs.append(ProcessSpec("sitl", "sitl", argv, _ENV, udp + _zenoh_ports(config, "sitl"), restartable=False))
     barge = _cli(opts, "barge", config_path, "--clock", clock, "--log-dir", run_dir)  # DIR/barge/telemetry.tlog
     specs.append(ProcessSpec("barge", "barge", barge, _ENV,
-                             _zenoh_ports(config, "barge"), restartable=True))
+                             _zenoh_ports(config, "barge") + _udpin_ports(config.barge.mavlink), restartable=True))
     for i, tug in enumerate(config.tugs):
         argv = _cli(opts, "tug", config_path, "--id", tug.id, "--log-dir", tug_log_dir(run_dir, tug.id), "--clock", clock)
-        specs.append(ProcessSpec(tug.id, "tug", argv, _ENV, _zenoh_ports(config, "tug", i), restartable=True))
+        ports = _zenoh_ports(config, "tug", i) + _udpin_ports(tug.mavlink)
+        specs.append(ProcessSpec(tug.id, "tug", argv, _ENV, ports, restartable=True))
     _check(specs, config)
     return specs
 

@@ -1,18 +1,18 @@
 """The SITL as a launch runs it: ``python -m tugswarm.fleet.sitl_node CONFIG --run-dir D [--speed X]``.
 
-The same simulator and UDP endpoints as ``python -m sitl`` (`sitl.sim.Sim`, `sitl.server.Server`),
-plus what a fleet needs from it and what the simulator package itself must not know about (it may
-not import the fleet's codecs):
+``python -m sitl CONFIG --zenoh`` (`sitl.sim.Sim`, `sitl.server.Server`, `sitl.fleet_bus.FleetBus`)
+plus the run directory's ground truth, which only the process holding the world can write:
 
 - the fleet's **sim clock** on zenoh (``tugswarm/<fleet>/clock``, `SimClock`) at about 20 Hz of wall
-  time, which daemons started with ``--clock sim`` follow (``--speed X`` faster than real time);
+  time (at least 10 per sim second), which daemons started with ``--clock sim`` follow;
 - its **ground truth** summary (``tugswarm/<fleet>/sitl/truth``, `SitlTruth`) at `TRUTH_PUBLISH_HZ`
-  of sim time, for the launcher's live status and its grasp check;
+  of sim time, for the launcher's live status and its grasp check (both through `FleetBus`, whose
+  session is the ``sitl`` role of `tugswarm.zenoh_plan`);
 - the run directory's **ground truth files** (`tugswarm.fleet.truth`): ``RUN_DIR/sitl/truth.csv``
   at 10 Hz, and on exit ``incidents.json`` and ``final.json`` (each autopilot's last mode).
 
-Its zenoh session is the ``sitl`` role of `tugswarm.zenoh_plan`. SIGINT / SIGTERM end it; the files
-are finished on every exit path. Exit status 0, or 2 on a configuration or port error.
+`truth_message` builds the same `SitlTruth` for the lock-step engine (no zenoh there).
+SIGINT / SIGTERM end it; the files are finished on every exit path. Exit status 0, or 2 on a configuration or port error.
 """
 
 from __future__ import annotations
@@ -23,9 +23,8 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from tugswarm.codec import payloads
-from tugswarm.config import ConfigError, FleetConfig, load_config
-from tugswarm.core.messages import SimClock, SitlTruth, TruthTug
+from tugswarm.config import ConfigError, load_config
+from tugswarm.core.messages import SitlTruth, TruthTug
 from tugswarm.fleet.truth import TruthRecorder
 
 __all__ = ["main", "truth_message", "TRUTH_PUBLISH_HZ", "CLOCK_WALL_HZ"]
@@ -50,45 +49,23 @@ def truth_message(world: Any, tug_ids: Sequence[str], seq: int) -> SitlTruth:
                      incidents=len(world.incidents) % 2**32, tugs=tugs)
 
 
-class _Publisher:
-    """The per-step hook: truth rows, clock and truth messages."""
+class _Hook:
+    """The server's per-step hook: a truth row when due; the zenoh clock and truth (`FleetBus`) at ~20 Hz wall."""
 
-    def __init__(self, cfg: FleetConfig, sim: Any, bus: Any, recorder: TruthRecorder, speed: float) -> None:
-        self.cfg, self.sim, self.bus, self.recorder, self.speed = cfg, sim, bus, recorder, speed
-        self.ids = [t.id for t in cfg.tugs]
+    def __init__(self, sim: Any, bus: Any, recorder: TruthRecorder, speed: float) -> None:
+        self.sim, self.bus, self.recorder = sim, bus, recorder
         dt = sim.world.dt
-        self.clock_every = max(1, round(speed / (CLOCK_WALL_HZ * dt)))
-        self.clock_every = min(self.clock_every, max(1, round(0.1 / dt)))
-        self.truth_every = max(1, round(1.0 / (TRUTH_PUBLISH_HZ * dt)))
-        self.clock_key = payloads.clock_key(cfg.fleet.name)
-        self.truth_key = payloads.truth_key(cfg.fleet.name)
-        self.seq = {"clock": 0, "truth": 0}
-        self._next = {"clock": 0, "truth": 0}
+        # at least 10 clock messages per sim second, about CLOCK_WALL_HZ per wall second
+        self.clock_every = min(max(1, round(speed / (CLOCK_WALL_HZ * dt))), max(1, round(0.1 / dt)))
+        self._next_clock = 0
 
     def __call__(self, sim_t: float, speed: float) -> None:
-        world = self.sim.world
-        k = world.step_count
+        k = self.sim.world.step_count
         if self.recorder.due(k):
-            self.recorder.sample(world)
-        if k >= self._next["clock"]:
-            self._next["clock"] = k - k % self.clock_every + self.clock_every
-            self.seq["clock"] += 1
-            msg = SimClock(seq=self.seq["clock"] % 2**32, sim_time_s=float(sim_t), speed_factor=float(speed))
-            self.bus.put(self.clock_key, payloads.encode(msg), "sim-clock")
-        if k >= self._next["truth"]:
-            self._next["truth"] = k - k % self.truth_every + self.truth_every
-            self.seq["truth"] += 1
-            self.bus.put(self.truth_key, payloads.encode(truth_message(world, self.ids, self.seq["truth"])), "sitl-truth")
-
-
-def _open_bus(cfg: FleetConfig) -> Any:
-    from tugswarm import zenoh_plan
-    from tugswarm.transport.zenoh_bus import ZenohBus
-
-    p = zenoh_plan.plan(cfg, "sitl")
-    bus = ZenohBus.open(p.mode, p.listen, p.connect, p.lease_ms, retry_s=10.0)
-    bus.declare_token(payloads.alive_key(cfg.fleet.name, "sitl", "sitl"))
-    return bus
+            self.recorder.sample(self.sim.world)
+        if k >= self._next_clock:
+            self._next_clock = k - k % self.clock_every + self.clock_every
+            self.bus.on_clock(sim_t, speed)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -123,11 +100,17 @@ def main(argv: list[str] | None = None) -> int:
     recorder = TruthRecorder(args.run_dir, names[:-1], sim.world.dt)
     bus = None
     try:
-        bus = _open_bus(cfg)
-        hook = _Publisher(cfg, sim, bus, recorder, args.speed)
+        from sitl.fleet_bus import FleetBus
+
+        try:
+            bus = FleetBus(cfg, sim, truth_hz=TRUTH_PUBLISH_HZ)
+        except Exception as err:  # zenoh.ZError: a port in use, or no router to connect to
+            print(f"error: zenoh: {err}", file=sys.stderr)
+            return 2
+        hook = _Hook(sim, bus, recorder, args.speed)
         server.on_clock = hook
         server.print_banner()
-        hook(sim.t, args.speed)  # time zero on the bus at once
+        hook(sim.t, args.speed)  # time zero on the bus, and the first truth row, at once
         server.run(status_every_s=args.status)
     finally:
         recorder.finish(sim.world, sim.autopilots[:-1])
