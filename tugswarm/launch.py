@@ -91,11 +91,18 @@ def _run_lockstep(cfg: FleetConfig, run_dir: Path, stop: Any, out: TextIO, show_
             last[0] = truth_t
             print(f"[launch] {monitor.line(t)}", file=out, flush=True)
 
-    outcome = engine.run(stop=lambda: bool(stop), on_status=status, wall=time.monotonic)
+    try:
+        outcome = engine.run(stop=lambda: bool(stop), on_status=status, wall=time.monotonic)
+        record = {"reason": outcome.reason, "start_t_s": outcome.start_t_s, "end_t_s": outcome.end_t_s,
+                  "final_t_s": outcome.final_t_s, "steps": outcome.steps}
+    except Exception as err:  # a core raised (a bug): the files are closed; summarise what there is
+        import traceback
+
+        print(f"[launch] lock-step run failed: {type(err).__name__}: {err}\n{traceback.format_exc()}", file=out)
+        record = {"reason": "failed", "start_t_s": None, "end_t_s": engine.t, "final_t_s": engine.t}
     rundir.write_statuses(run_dir, engine.monitor.statuses)
-    return {"mode": "lockstep", "speed": None, "reason": outcome.reason, "start_t_s": outcome.start_t_s,
-            "end_t_s": outcome.end_t_s, "final_t_s": outcome.final_t_s, "steps": outcome.steps,
-            "lost_messages": engine.lost, "wall_time_s": round(time.monotonic() - wall0, 3)}
+    return {"mode": "lockstep", "speed": None, **record, "lost_messages": engine.lost,
+            "wall_time_s": round(time.monotonic() - wall0, 3)}
 
 
 # ---------------------------------------------------------------------------------------- live

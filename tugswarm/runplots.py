@@ -72,6 +72,14 @@ def _q_optimal(run_dir: Path, cfg: Any, n: int) -> float | None:
         return None
 
 
+def _start_t(run_dir: Path) -> float | None:
+    """The START command's sim time (``launch.json``), None when unknown."""
+    from tugswarm.fleet.rundir import LAUNCH_NAME, read_json
+
+    path = run_dir / LAUNCH_NAME
+    return read_json(path).get("start_t_s") if path.exists() else None
+
+
 def make_figures(run_dir: str | Path, config: Any | None = None) -> list[Path]:
     """Write the three figures into ``RUN_DIR/figures``; returns their paths.
 
@@ -121,6 +129,7 @@ def make_figures(run_dir: str | Path, config: Any | None = None) -> list[Path]:
     fig.savefig(paths[0], dpi=110)
     plt.close(fig)
 
+    start = _start_t(run_dir)
     t, phi, q, _rows = _series(cfg, truth)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     a1.semilogy(t, np.where(phi > 0, phi, np.nan), lw=1.2)
@@ -131,6 +140,10 @@ def make_figures(run_dir: str | Path, config: Any | None = None) -> list[Path]:
     q_opt = _q_optimal(run_dir, cfg, len(truth.tug_ids))
     if q_opt:
         a2.axhline(q_opt, ls="--", color="0.4", label=f"central optimum {q_opt:.2f}")
+    if start is not None:
+        for a in (a1, a2):
+            a.axvline(start, ls=":", color="0.5")
+        a1.text(start, 0.98, " START", transform=a1.get_xaxis_transform(), va="top", fontsize=7, color="0.4")
     a2.set_ylabel("q = sum |r_i| [m]")
     a2.set_xlabel("sim time [s]")
     a2.legend(fontsize=8)
@@ -143,6 +156,8 @@ def make_figures(run_dir: str | Path, config: Any | None = None) -> list[Path]:
     ax.plot(truth.t, _separation(truth, cfg.field.robot_radius), lw=1.2, label="closest pair")
     ax.axhline(cfg.field.dmin, ls="--", color="tab:green", label=f"dmin = {cfg.field.dmin:g} m")
     ax.axhline(0.0, ls=":", color="tab:red", label="contact")
+    if start is not None:
+        ax.axvline(start, ls=":", color="0.5", label="START")
     ax.set_xlabel("sim time [s]")
     ax.set_ylabel("separation [m]")
     ax.set_title(f"tug separation: centre distance - 2 robot_radius ({title})", fontsize=9)

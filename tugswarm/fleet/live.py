@@ -188,6 +188,11 @@ class LiveLaunch:
                     next_line = time.monotonic() + 1.0
                 time.sleep(_POLL_S)
             end_t = self._sim_time()
+        except Exception as err:  # a launcher bug or a dead zenoh: still HOLD, stop and summarise
+            import traceback
+
+            reason, end_t = "failed", self._sim_time()
+            self.say(f"launcher error: {type(err).__name__}: {err}\n{traceback.format_exc()}")
         finally:
             killed, left = self._shutdown()
         final_t = self._sim_time()
