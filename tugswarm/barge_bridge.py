@@ -1,4 +1,4 @@
-"""``tugswarm barge CONFIG [--log-dir DIR] [--clock monotonic|sim]``: the barge bridge.
+"""``tugswarm barge CONFIG [--log-dir DIR] [--clock monotonic|sim|wall]``: the barge bridge.
 
 The shell around `tugswarm.core.bridge.BridgeCore`: MAVLink from the barge's pose tracker
 (``barge.mavlink``, or the SITL's tracker endpoint) in, ``tugswarm/<fleet>/barge/pose`` out. One
@@ -37,7 +37,7 @@ from tugswarm.core.bridge import BRIDGE_ID, BridgeCore
 from tugswarm.core.commands import LogRecord
 from tugswarm.core.events import InputDropped, Tick
 from tugswarm.core.messages import BargePose, TugStatus
-from tugswarm.daemon import EXIT_CORE, EXIT_OK, EXIT_TRANSPORT, EXIT_USAGE, StopFlag, make_clock, open_bus, \
+from tugswarm.daemon import CLOCKS, EXIT_CORE, EXIT_OK, EXIT_TRANSPORT, EXIT_USAGE, StopFlag, make_clock, open_bus, \
     wait_sim_clock, wall_delay
 from tugswarm.transport.clock import Clock
 from tugswarm.transport.mavlink_link import MavlinkLink, parse_address
@@ -168,7 +168,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="tugswarm barge", description=__doc__.split("\n\n")[0])
     parser.add_argument("config", help="fleet config (TOML)")
     parser.add_argument("--log-dir", default=None, help="run directory (DIR/barge/telemetry.tlog)")
-    parser.add_argument("--clock", choices=("monotonic", "sim"), default="monotonic")
+    parser.add_argument("--clock", choices=CLOCKS, default="monotonic", help="as tugswarm tug --clock")
     parser.add_argument("--clock-wait", type=float, default=30.0, help="seconds to wait for the first sim clock message")
     args = parser.parse_args(argv)
     try:

@@ -1,4 +1,4 @@
-"""``tugswarm tug CONFIG --id ID [--log-dir DIR] [--clock monotonic|sim]``: one tug's daemon.
+"""``tugswarm tug CONFIG --id ID [--log-dir DIR] [--clock monotonic|sim|wall]``: one tug's daemon.
 
 The imperative shell around the pure tug core. One thread, one loop:
 
@@ -55,7 +55,7 @@ from tugswarm.transport.mavlink_link import MavlinkLink, parse_address
 from tugswarm.transport.zenoh_bus import RadioModel, ZenohBus, make_zenoh_config
 from tugswarm.zenoh_plan import SessionPlan, plan_tug
 
-__all__ = ["main", "TugDaemon", "TickScheduler", "StopFlag", "open_bus", "make_clock", "EXIT_OK", "EXIT_CORE",
+__all__ = ["main", "TugDaemon", "TickScheduler", "StopFlag", "WallClock", "open_bus", "make_clock", "CLOCKS", "EXIT_OK", "EXIT_CORE",
            "EXIT_USAGE", "EXIT_TRANSPORT"]
 
 EXIT_OK, EXIT_CORE, EXIT_USAGE, EXIT_TRANSPORT = 0, 1, 2, 3
@@ -179,9 +179,36 @@ def open_bus(p: SessionPlan, stop: StopFlag, *, clock: Clock | None = None, radi
             config = make_zenoh_config(p.mode, p.listen, p.connect, p.lease_ms)  # a Config is consumed by open
 
 
+class WallClock:
+    """UNIX time (``time.time()``): the fleet time of boats on different machines, NTP/PTP/GPS-synced.
+
+    Monotonic clocks of two computers are unrelated, and the core compares its own time with the
+    stamps in the neighbours' and the barge's messages (staleness, future stamps), so a fleet spread
+    over several computers needs a shared clock. Keep it slewed (chrony), not stepped: a step back
+    makes the core refuse ticks ("tick:backwards") until time catches up.
+    """
+
+    def now(self) -> float:
+        return time.time()
+
+    def sleep_until(self, t: float) -> None:
+        delay = t - time.time()
+        if delay > 0:
+            time.sleep(delay)
+
+
+CLOCKS = ("monotonic", "sim", "wall")
+
+
 def make_clock(kind: str) -> Clock:
-    """``monotonic`` or ``sim`` (a `SimClockFollower`: feed it with ``subscribe`` on a session)."""
-    return MonotonicClock() if kind == "monotonic" else SimClockFollower(holdover_s=1.0)
+    """``monotonic``, ``wall`` or ``sim`` (a `SimClockFollower`: feed it with ``subscribe`` on a session)."""
+    if kind == "monotonic":
+        return MonotonicClock()
+    if kind == "wall":
+        return WallClock()
+    if kind == "sim":
+        return SimClockFollower(holdover_s=1.0)
+    raise ValueError(f"clock: must be one of {', '.join(CLOCKS)}, got {kind!r}")
 
 
 def wait_sim_clock(clock: Clock, bus: ZenohBus, fleet: str, stop: StopFlag, timeout_s: float) -> bool:
@@ -437,8 +464,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--log-dir", default=None,
                         help="run directory, logs in DIR/tugs/<id>/ (DIR may also be RUN_DIR/tugs/<id> itself); "
                              "default runs/<UTC>-<config>")
-    parser.add_argument("--clock", choices=("monotonic", "sim"), default="monotonic",
-                        help="monotonic seconds, or the SITL's sim clock (tugswarm/<fleet>/clock)")
+    parser.add_argument("--clock", choices=CLOCKS, default="monotonic",
+                        help="monotonic seconds (one machine), the SITL's sim clock (tugswarm/<fleet>/clock), "
+                             "or wall = UNIX time (a fleet on several NTP-synced machines)")
     parser.add_argument("--restart", type=int, default=None, help="restart number (mission-<n>.mcap); default: first free")
     parser.add_argument("--clock-wait", type=float, default=30.0, help="seconds to wait for the first sim clock message")
     args = parser.parse_args(argv)

@@ -184,12 +184,15 @@ class BridgeCore:
         never = self.published == 0
         if self._fix_t is None:
             return Phase.WAITING, Health.NO_OWN_FIX, "no barge fix yet"
-        if gps is not None and (not gps.has_fix or t - gps.t > timeouts.own_position_s):
-            return (Phase.WAITING if never else Phase.FAULT), Health.NO_OWN_FIX, "tracker GPS has no fix"
+        lost = Phase.WAITING if never else Phase.FAULT
+        if gps is not None and not gps.has_fix and t - gps.t <= timeouts.own_position_s:
+            return lost, Health.NO_OWN_FIX, "tracker GPS has no fix"
         if t - self._fix_t > timeouts.own_position_s:
             gated = self.own.track is not None and self.own.track.rejects.get("fix", 0) > 0
             what = "barge fix rejected (jump)" if gated else "barge fix stale"
-            return (Phase.WAITING if never else Phase.FAULT), Health.NO_OWN_FIX, f"{what} for {t - self._fix_t:.1f} s"
+            return lost, Health.NO_OWN_FIX, f"{what} for {t - self._fix_t:.1f} s"
+        if gps is not None and t - gps.t > timeouts.own_position_s:  # positions without a receiver report
+            return lost, Health.NO_OWN_FIX, f"tracker GPS report stale for {t - gps.t:.1f} s"
         if self._heading_t is None or not self.own.heading_known:
             return Phase.WAITING, Health.ESTIMATOR, "no barge heading yet"
         if t - self._heading_t > timeouts.own_position_s:
