@@ -110,16 +110,27 @@ def run_session(workdir: Path, transcript: Path) -> dict[str, object]:
         child.sendline("mode HOLD")
         child.expect("HOLD>")
     finally:
-        if child is not None:
-            child.sendline("exit")
-            child.close(force=True)
-            child.logfile_read.close()
-        if watcher is not None:
-            watcher.close()
-        sitl.send_signal(signal.SIGTERM)
-        out, _ = sitl.communicate(timeout=20)
-        observed["sitl_exit"] = sitl.returncode
-        observed["sitl_out"] = out
+        # Each clean-up step runs whatever the one before it raised: a MAVProxy that will not die
+        # (pexpect's "Could not terminate the child" on a loaded machine) must not leave the SITL running.
+        try:
+            if child is not None:
+                child.sendline("exit")
+                try:
+                    child.close(force=True)
+                except pexpect.ExceptionPexpect:
+                    os.kill(child.pid, signal.SIGKILL)
+                child.logfile_read.close()
+            if watcher is not None:
+                watcher.close()
+        finally:
+            sitl.send_signal(signal.SIGTERM)
+            try:
+                out, _ = sitl.communicate(timeout=20)
+            except subprocess.TimeoutExpired:
+                sitl.kill()
+                out, _ = sitl.communicate(timeout=10)
+            observed["sitl_exit"] = sitl.returncode
+            observed["sitl_out"] = out
     return observed
 
 
