@@ -90,7 +90,12 @@ def test_small_inverse_is_the_inverse(n: int) -> None:
         np.testing.assert_allclose(small_inverse(S), scipy.linalg.inv(S), rtol=1e-9)
 
 
-@pytest.mark.parametrize("n", [1, 2, 3])
+def test_small_inverse_of_a_matrix_whose_leading_block_is_singular() -> None:
+    swap = np.roll(np.eye(4), 2, axis=1)  # regular, but its top-left 2x2 block is zero
+    np.testing.assert_allclose(small_inverse(swap), swap.T, atol=1e-15)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
 def test_small_inverse_raises_what_filterpy_raised(n: int) -> None:
     bad = np.eye(n)
     bad[0, 0] = math.nan

@@ -5,8 +5,10 @@ The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b`
 1. Barge frame: ``r_i = R(-psi_b) (p_i - p_b)``, and likewise every neighbour the sensing model
    admits (neighbours.py: within the field's range of our estimate).
 2. The configured law (laws.py) gives the body-frame velocity ``u_i``; for the paper's law that is
-   ``u_i = -k grad_i phi_i`` (eq. 11), evaluated with the scalar `field.potential` (the batched law
-   costs milliseconds per call for one robot; a test checks the two agree).
+   ``u_i = -k grad_i phi_i`` (eq. 11). The field is evaluated once, with the scalar
+   `field.potential`, and the law's one-robot form (`laws.velocity_of_one`) reuses it; a law
+   without one is evaluated as a batch with the own tug as row 0 (milliseconds for nine rows,
+   where the one-robot paper law takes tens of microseconds; a test checks the two forms agree).
 3. World frame: ``v = R(psi_b) u_i`` plus, when ``barge_feedforward``, the velocity of the barge's
    material point under the tug, ``v_b + r_b x (p_i - p_b)``. The paper's object is fixed; a
    drifting or towed barge is not, and without the feed-forward the field would chase it with a
@@ -61,8 +63,8 @@ from tugswarm.core.estimator import BargeEstimate, OwnEstimate
 from tugswarm.core.field import potential
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.frames import rotate
-from tugswarm.core.geometry import Hull
-from tugswarm.core.laws import ControlLaw, PaperLaw
+from tugswarm.core.geometry import BoundaryPoint, Hull
+from tugswarm.core.laws import ControlLaw, velocity_of_one
 
 __all__ = [
     "ControlParams",
@@ -134,30 +136,58 @@ def body_frame(points_world: np.ndarray, barge: BargeEstimate) -> np.ndarray:
     return rotate(np.asarray(points_world, dtype=float) - barge.position_m, -barge.yaw_rad)
 
 
+def _body_point(p: np.ndarray, barge: BargeEstimate) -> tuple[float, float]:
+    # body_frame for the one own point on Python floats (the same operations as `rotate`): the
+    # control path runs once per tick, and numpy's per-call cost exceeds the arithmetic here.
+    c, s = math.cos(-barge.yaw_rad), math.sin(-barge.yaw_rad)
+    (px, py), (bx, by) = np.asarray(p, dtype=float).tolist(), barge.position_m.tolist()
+    dx, dy = px - bx, py - by
+    return c * dx - s * dy, s * dx + c * dy
+
+
 def law_velocity(
     law: ControlLaw, r_i: np.ndarray, r_n: np.ndarray, hull: Hull, params: FieldParams, attached_n: np.ndarray | None = None
 ) -> tuple[np.ndarray, float]:
     """Body-frame velocity of robot ``r_i`` with neighbours ``r_n`` (M, 2), and its potential.
 
-    The paper's law is evaluated with the scalar field (exactly ``-k grad phi``, then the law's own
-    saturation); any other law through its batched `velocities`, own tug first (row 0, never
-    attached), then the neighbours with ``attached_n`` (M,) (laws such as ``capture`` treat an
-    attached neighbour as one that holds still).
+    The field at ``r_i`` is evaluated once (the output reports ``phi``), and `laws.velocity_of_one`
+    hands it to the law's one-robot form (the paper's law: exactly ``-k grad phi``, then its own
+    saturation). A law without that form runs as a batch, own tug first (row 0, never attached), then
+    the neighbours with ``attached_n`` (M,) (laws such as ``capture`` treat an attached neighbour as
+    one that holds still).
     """
-    phi, grad = potential(r_i, r_n, hull, params)
-    if isinstance(law, PaperLaw):
-        u = -params.k * grad
-        limit = law.speed_limit_mps
-        speed = math.hypot(u[0], u[1])
-        if limit is not None and speed > limit:
-            u = u * (limit / speed)
-        return u, phi
-    positions = np.vstack([r_i.reshape(1, 2), np.asarray(r_n, dtype=float).reshape(-1, 2)])
-    attached = np.zeros(len(positions), dtype=bool)
-    if attached_n is not None:
-        attached[1:] = attached_n
-    u = law.velocities(positions, attached, hull, params)[0]
-    return np.asarray(u, dtype=float), phi
+    field = potential(r_i, r_n, hull, params)
+    return velocity_of_one(law, r_i, r_n, attached_n, hull, params, field), field[0]
+
+
+def _field_velocity(
+    own_position_m: np.ndarray,
+    neighbours_m: np.ndarray,
+    barge: BargeEstimate,
+    hull: Hull,
+    field: FieldParams,
+    law: ControlLaw,
+    params: ControlParams,
+    neighbours_attached: np.ndarray | None,
+) -> tuple[np.ndarray, float, np.ndarray, BoundaryPoint]:
+    # `field_velocity`, plus the hull projection of the tug (compute's clearance reuses it).
+    rx, ry = _body_point(own_position_m, barge)
+    r_i = np.array([rx, ry])
+    r_n = body_frame(neighbours_m, barge) if len(neighbours_m) else np.zeros((0, 2))
+    u, phi = law_velocity(law, r_i, r_n, hull, field, neighbours_attached)
+    bp = hull.closest_boundary_point(r_i)
+    ux, uy = docking_limit(u, r_i, hull, field.robot_radius, params, bp).tolist()
+    c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
+    vx, vy = c * ux - s * uy, s * ux + c * uy  # rotate(u, psi_b), on floats
+    if params.barge_feedforward:
+        (px, py), (bx, by) = np.asarray(own_position_m, dtype=float).tolist(), barge.position_m.tolist()
+        (bvx, bvy), r = barge.velocity_mps.tolist(), barge.yaw_rate_radps
+        vx, vy = vx + bvx + r * -(py - by), vy + bvy + r * (px - bx)
+    speed = math.hypot(vx, vy)
+    if speed > params.vmax_mps:
+        scale = params.vmax_mps / speed
+        vx, vy = vx * scale, vy * scale
+    return np.array([vx, vy]), phi, r_i, bp
 
 
 def field_velocity(
@@ -171,25 +201,20 @@ def field_velocity(
     neighbours_attached: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float, np.ndarray]:
     """The limited world-frame field velocity, the potential, and the tug's body-frame position."""
-    r_i = body_frame(own_position_m, barge)
-    r_n = body_frame(neighbours_m, barge) if len(neighbours_m) else np.zeros((0, 2))
-    u, phi = law_velocity(law, r_i, r_n, hull, field, neighbours_attached)
-    u = docking_limit(u, r_i, hull, field.robot_radius, params)
-    v = rotate(u, barge.yaw_rad)
-    if params.barge_feedforward:
-        d = np.asarray(own_position_m, dtype=float) - barge.position_m
-        v = v + barge.velocity_mps + barge.yaw_rate_radps * np.array([-d[1], d[0]])
-    speed = math.hypot(v[0], v[1])
-    if speed > params.vmax_mps:
-        v = v * (params.vmax_mps / speed)
+    v, phi, r_i, _ = _field_velocity(own_position_m, neighbours_m, barge, hull, field, law, params, neighbours_attached)
     return v, phi, r_i
 
 
-def docking_limit(u: np.ndarray, r_i: np.ndarray, hull: Hull, robot_radius: float, params: ControlParams) -> np.ndarray:
-    """Cap the approach speed towards the hull (body frame) so the boat can still stop (module doc, 4)."""
+def docking_limit(
+    u: np.ndarray, r_i: np.ndarray, hull: Hull, robot_radius: float, params: ControlParams, boundary: BoundaryPoint | None = None
+) -> np.ndarray:
+    """Cap the approach speed towards the hull (body frame) so the boat can still stop (module doc, 4).
+
+    ``boundary`` is ``hull.closest_boundary_point(r_i)`` when the caller already has it.
+    """
     if params.approach_decel_mps2 is None:
         return u
-    bp = hull.closest_boundary_point(r_i)  # the scalar path: the batched outward_normal costs 40x more
+    bp = hull.closest_boundary_point(r_i) if boundary is None else boundary  # the scalar path: the batched outward_normal costs 40x more
     e = max(bp.signed_distance - robot_radius, 0.0)
     nx, ny = bp.normal
     approach = -(float(u[0]) * nx + float(u[1]) * ny)
@@ -224,16 +249,17 @@ def compute(
     Non-finite inputs (an estimate gone bad) give an output with ``valid=False`` and zeros, without
     evaluating the field (which refuses NaN).
     """
-    inputs = np.concatenate([own.position_m, [own.yaw_rad], barge.position_m, [barge.yaw_rad, barge.yaw_rate_radps],
-                             barge.velocity_mps, np.asarray(neighbours_m, dtype=float).reshape(-1)])
-    if not np.all(np.isfinite(inputs)):
+    neighbours_m = np.asarray(neighbours_m, dtype=float)
+    scalars = (*own.position_m.tolist(), own.yaw_rad, *barge.position_m.tolist(), barge.yaw_rad, barge.yaw_rate_radps,
+               *barge.velocity_mps.tolist())
+    if not (all(math.isfinite(x) for x in scalars) and np.isfinite(neighbours_m).all()):
         zero = np.zeros(2)
         return ControlOutput(velocity_mps=zero, speed_mps=0.0, yaw_rad=0.0, field_velocity_mps=zero, phi=math.nan,
                              body_position_m=zero, clearance_m=math.nan, neighbours_used=len(neighbours_m), valid=False)
-    v, phi, r_i = field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params, neighbours_attached)
+    v, phi, r_i, bp = _field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params, neighbours_attached)
     speed, yaw = boat_command(v, own.yaw_rad, params)
     cmd = np.array([speed * math.cos(yaw), speed * math.sin(yaw)])
-    clearance = float(hull.signed_distance(r_i)) - field.robot_radius
+    clearance = bp.signed_distance - field.robot_radius  # = hull.signed_distance(r_i): the same projection
     numbers = (speed, yaw, phi, clearance, float(cmd[0]), float(cmd[1]), float(v[0]), float(v[1]))
     valid = all(math.isfinite(x) for x in numbers) and speed <= params.vmax_mps * (1 + 1e-9)
     return ControlOutput(

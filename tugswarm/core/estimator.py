@@ -100,13 +100,18 @@ def _rot(yaw: float) -> np.ndarray:
 class OwnEstimator:
     """The own tug. ``track`` is None until the first accepted fix."""
 
-    __slots__ = ("params", "track", "heading_known", "_pending_heading")
+    __slots__ = ("params", "track", "heading_known", "_pending_heading", "_R_heading", "_R_yaw", "_R_fix")
 
     def __init__(self, params: EstimatorParams) -> None:
         self.params = params
         self.track: Track | None = None
         self.heading_known = False
         self._pending_heading: tuple[float, float] | None = None
+        # Measurement noise is constant per sensor (the fix's only changes with the receiver's
+        # reported accuracy): built once, not per message. Tracks never modify an R.
+        self._R_heading = np.diag([params.heading_std_rad**2, params.yaw_rate_std_radps**2])
+        self._R_yaw = np.eye(1) * params.heading_std_rad**2
+        self._R_fix: tuple[float, np.ndarray, np.ndarray] | None = None  # (sigma, R pos+vel, R pos)
 
     def _time(self, t: float) -> float | None:
         assert self.track is not None
@@ -147,11 +152,12 @@ class OwnEstimator:
         tm = self._time(t)
         if tm is None:
             return Verdict.OUT_OF_ORDER
+        if self._R_fix is None or self._R_fix[0] != sp:
+            self._R_fix = (sp, np.diag([sp**2, sp**2, p.gps_vel_std_mps**2, p.gps_vel_std_mps**2]), np.eye(2) * sp**2)
         if vel is not None:
-            z, H = np.concatenate([pos, vel]), _H_POS_VEL
-            R = np.diag([sp**2, sp**2, p.gps_vel_std_mps**2, p.gps_vel_std_mps**2])
+            z, H, R = np.concatenate([pos, vel]), _H_POS_VEL, self._R_fix[1]
         else:
-            z, H, R = pos, _H_POS, np.eye(2) * sp**2
+            z, H, R = pos, _H_POS, self._R_fix[2]
         # No reinit for the own tug: a position that jumps away is held off until the prediction's
         # covariance has grown enough to explain it (tens of seconds for 50 m), while the node
         # holds the tug. Restarting on the jumped fix after a few samples would steer the boat
@@ -160,7 +166,6 @@ class OwnEstimator:
 
     def update_heading(self, t: float, yaw_rad: float, yaw_rate_radps: float | None) -> Verdict:
         """Fuse a heading (ENU yaw) and optionally a yaw rate, measured at ``t``."""
-        p = self.params
         self._pending_heading = (wrap_angle(yaw_rad), 0.0 if yaw_rate_radps is None else yaw_rate_radps)
         if self.track is None:
             return Verdict.ACCEPTED  # remembered: it seeds the heading of the first fix
@@ -168,14 +173,17 @@ class OwnEstimator:
         if tm is None:
             return Verdict.OUT_OF_ORDER
         if yaw_rate_radps is not None:
-            z, H = np.array([yaw_rad, yaw_rate_radps]), _H_HEADING
-            R = np.diag([p.heading_std_rad**2, p.yaw_rate_std_radps**2])
+            z, H, R = np.array([yaw_rad, yaw_rate_radps]), _H_HEADING, self._R_heading
         else:
-            z, H, R = np.array([yaw_rad]), _H_YAW, np.eye(1) * p.heading_std_rad**2
+            z, H, R = np.array([yaw_rad]), _H_YAW, self._R_yaw
         verdict = self.track.update(tm, z, H, R, angles=(0,), source="heading")
         if verdict.used:
             self.heading_known = True
         return verdict
+
+    def position_at(self, t: float) -> np.ndarray | None:
+        """The predicted position at ``t`` alone (no covariance: cheaper); None before the first fix."""
+        return None if self.track is None else self.track.predicted_state(t)[0:2]
 
     def estimate(self, t: float) -> OwnEstimate | None:
         """The estimate predicted to ``t``; None before the first fix."""
@@ -197,30 +205,35 @@ _H_BARGE_POSE = np.eye(3, 6)  # [x, y, yaw] out of the barge state
 
 
 def _barge_motion_h(x: np.ndarray) -> np.ndarray:
-    # World velocity of the barge origin and its yaw rate: v = R(yaw) [u, v], r.
-    _px, _py, yaw, u, v, r = x
+    # World velocity of the barge origin and its yaw rate: v = R(yaw) [u, v], r. On Python floats
+    # (numpy scalars cost several times more per operation), like the models' F and Q.
+    _px, _py, yaw, u, v, r = x.tolist()
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([c * u - s * v, s * u + c * v, r])
 
 
 def _barge_motion_H(x: np.ndarray) -> np.ndarray:
-    _px, _py, yaw, u, v, _r = x
+    _px, _py, yaw, u, v, _r = x.tolist()
     c, s = math.cos(yaw), math.sin(yaw)
-    H = np.zeros((3, 6))
-    H[0, 2], H[0, 3], H[0, 4] = -s * u - c * v, c, -s
-    H[1, 2], H[1, 3], H[1, 4] = c * u - s * v, s, c
-    H[2, 5] = 1.0
-    return H
+    return np.array([
+        [0.0, 0.0, -s * u - c * v, c, -s, 0.0],
+        [0.0, 0.0, c * u - s * v, s, c, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+    ])
 
 
 class BargeEstimator:
     """The barge, from its published pose. ``track`` is None until the first pose."""
 
-    __slots__ = ("params", "track")
+    __slots__ = ("params", "track", "_cov_default", "_floor", "_R_motion")
 
     def __init__(self, params: EstimatorParams) -> None:
         self.params = params
         self.track: Track | None = None
+        p = params  # the noise that does not come with the message, built once
+        self._cov_default = np.diag([p.barge_pos_std_m**2, p.barge_pos_std_m**2, p.barge_yaw_std_rad**2])
+        self._floor = np.diag([p.min_pos_std_m**2, p.min_pos_std_m**2, 1e-6])
+        self._R_motion = np.diag([p.barge_vel_std_mps**2, p.barge_vel_std_mps**2, p.barge_yaw_rate_std_radps**2])
 
     def update_pose(
         self,
@@ -232,32 +245,27 @@ class BargeEstimator:
         cov: np.ndarray | None = None,
     ) -> Verdict:
         """Fuse a barge pose measured at ``t``. ``cov`` is the (3, 3) covariance of (x, y, yaw), if sent."""
-        p = self.params
-        if cov is None:
-            cov = np.diag([p.barge_pos_std_m**2, p.barge_pos_std_m**2, p.barge_yaw_std_rad**2])
-        cov = np.asarray(cov, dtype=float)
-        floor = np.diag([p.min_pos_std_m**2, p.min_pos_std_m**2, 1e-6])
-        R = np.zeros((6, 6))
-        R[0:3, 0:3] = 0.5 * (cov + cov.T) + floor
-        R[3, 3] = R[4, 4] = p.barge_vel_std_mps**2
-        R[5, 5] = p.barge_yaw_rate_std_radps**2
+        cov = self._cov_default if cov is None else np.asarray(cov, dtype=float)
+        R_pose = 0.5 * (cov + cov.T) + self._floor
         z = np.array([position_m[0], position_m[1], wrap_angle(yaw_rad), velocity_mps[0], velocity_mps[1], yaw_rate_radps])
 
         def init() -> tuple[np.ndarray, np.ndarray]:
             u, v = _rot(-z[2]) @ z[3:5]
-            return np.array([z[0], z[1], z[2], u, v, z[5]]), R.copy()
+            R = np.zeros((6, 6))  # block diagonal: pose, motion
+            R[0:3, 0:3], R[3:6, 3:6] = R_pose, self._R_motion
+            return np.array([z[0], z[1], z[2], u, v, z[5]]), R
 
         if self.track is None:
             x0, P0 = init()
-            self.track = Track(BARGE_MODEL, x0, P0, t, p)
+            self.track = Track(BARGE_MODEL, x0, P0, t, self.params)
             return Verdict.ACCEPTED
         # Two sequential updates, pose then motion (R is block diagonal, so this is the same
-        # estimator up to relinearisation). Keeping every innovation at <= 4 dimensions also keeps
-        # scipy's inv (inside filterpy) off OpenBLAS's threaded path, which costs milliseconds per
-        # call on a loaded 2-core machine for a 5x5 or larger matrix.
-        pose = self.track.update(t, z[0:3], _H_BARGE_POSE, R[0:3, 0:3], angles=(2,), reinit=init, source="pose")
+        # estimator up to relinearisation). Keeping every innovation at <= 4 dimensions keeps it on
+        # kalman.small_inverse's closed forms (scipy's inv, which filterpy's update calls, went to
+        # OpenBLAS's threaded path for 5x5 and larger: milliseconds per call on a loaded 2-core machine).
+        pose = self.track.update(t, z[0:3], _H_BARGE_POSE, R_pose, angles=(2,), reinit=init, source="pose")
         if pose is Verdict.ACCEPTED:
-            self.track.update(t, z[3:6], _barge_motion_H, R[3:6, 3:6], hx=_barge_motion_h, source="motion")
+            self.track.update(t, z[3:6], _barge_motion_H, self._R_motion, hx=_barge_motion_h, source="motion")
         return pose
 
     def estimate(self, t: float) -> BargeEstimate | None:
@@ -289,12 +297,14 @@ class NeighbourTrack:
         self.track = Track(CV_MODEL, x0, R, t, params)
 
     def _R(self, pos_cov_m2: np.ndarray) -> np.ndarray:
+        # The reported covariance, symmetrised, plus the floor; velocity noise from the params. On
+        # Python floats into one array: this runs for every neighbour message.
         p = self.params
-        c = np.asarray(pos_cov_m2, dtype=float)
-        R = np.zeros((4, 4))
-        R[0:2, 0:2] = 0.5 * (c + c.T) + np.eye(2) * p.min_pos_std_m**2
-        R[2, 2] = R[3, 3] = p.neighbour_vel_std_mps**2
-        return R
+        (xx, xy), (yx, yy) = np.asarray(pos_cov_m2, dtype=float).tolist()
+        floor, vel = p.min_pos_std_m**2, p.neighbour_vel_std_mps**2
+        off = 0.5 * (xy + yx)
+        return np.array([[0.5 * (xx + xx) + floor, off, 0.0, 0.0], [off, 0.5 * (yy + yy) + floor, 0.0, 0.0],
+                         [0.0, 0.0, vel, 0.0], [0.0, 0.0, 0.0, vel]])
 
     @property
     def t(self) -> float:

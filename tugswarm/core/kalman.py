@@ -143,23 +143,72 @@ def ekf_predict(x: np.ndarray, P: np.ndarray, fx: np.ndarray, F: np.ndarray, Q: 
     return fx.copy(), _symmetric(F @ P @ F.T + Q)
 
 
+def _inv2(m: list) -> list | None:
+    (a, b), (c, d) = m
+    det = a * d - b * c
+    if not (det != 0.0 and math.isfinite(det)):  # an inf or NaN entry makes det inf or NaN
+        return None
+    r = 1.0 / det
+    return [[d * r, -b * r], [-c * r, a * r]]
+
+
+def _inv3(m: list) -> list | None:
+    # The adjugate over the determinant (cofactors expanded along the first row).
+    (a, b, c), (d, e, f), (g, h, i) = m
+    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * A + b * B + c * C
+    if not (det != 0.0 and math.isfinite(det)):
+        return None
+    r = 1.0 / det
+    return [[A * r, (c * h - b * i) * r, (b * f - c * e) * r],
+            [B * r, (a * i - c * g) * r, (c * d - a * f) * r],
+            [C * r, (b * g - a * h) * r, (a * e - b * d) * r]]
+
+
+def _inv4(m: list) -> list | None:
+    # Blockwise with 2x2 blocks [[A, B], [C, D]] and the Schur complement M = D - C A^-1 B: both are
+    # well conditioned for the symmetric positive definite S of a filter. A non-finite entry ends
+    # in a non-finite determinant of A or of M.
+    (a, b, c, d), (e, f, g, h), (i, j, k, l), (mm, n, o, p) = m
+    Ai = _inv2([[a, b], [e, f]])
+    if Ai is None:
+        return None
+    (w, x), (y, z) = Ai
+    u00, u01, u10, u11 = w * c + x * g, w * d + x * h, y * c + z * g, y * d + z * h  # A^-1 B
+    v00, v01, v10, v11 = i * w + j * y, i * x + j * z, mm * w + n * y, mm * x + n * z  # C A^-1
+    Mi = _inv2([[k - (i * u00 + j * u10), l - (i * u01 + j * u11)],
+                [o - (mm * u00 + n * u10), p - (mm * u01 + n * u11)]])
+    if Mi is None:
+        return None
+    (q00, q01), (q10, q11) = Mi
+    t00, t01 = -(u00 * q00 + u01 * q10), -(u00 * q01 + u01 * q11)  # top right: -A^-1 B M^-1
+    t10, t11 = -(u10 * q00 + u11 * q10), -(u10 * q01 + u11 * q11)
+    b00, b01 = -(q00 * v00 + q01 * v10), -(q00 * v01 + q01 * v11)  # bottom left: -M^-1 C A^-1
+    b10, b11 = -(q10 * v00 + q11 * v10), -(q10 * v01 + q11 * v11)
+    return [[w - (t00 * v00 + t01 * v10), x - (t00 * v01 + t01 * v11), t00, t01],  # A^-1 + A^-1 B M^-1 C A^-1
+            [y - (t10 * v00 + t11 * v10), z - (t10 * v01 + t11 * v11), t10, t11],
+            [b00, b01, q00, q01],
+            [b10, b11, q10, q11]]
+
+
+_CLOSED_FORM = {1: lambda m: [[1.0 / m[0][0]]] if m[0][0] != 0.0 and math.isfinite(m[0][0]) else None,
+                2: _inv2, 3: _inv3, 4: _inv4}
+
+
 def small_inverse(S: np.ndarray) -> np.ndarray:
     """``S^-1`` of a small innovation covariance (a new array); what filterpy's `update` gets from scipy.
 
-    1x1 and 2x2 in closed form, larger with `numpy.linalg.inv`: a few microseconds instead of the
-    ~40 us of `scipy.linalg.inv`'s checks. A non-finite or singular ``S`` goes to `scipy.linalg.inv`
-    itself, so it raises exactly what filterpy's `update` raised (ValueError, LinAlgError).
+    Up to 4x4 (every measurement in the core) in closed form on Python floats, larger with
+    `numpy.linalg.inv`: a few microseconds instead of `scipy.linalg.inv`'s ~40 us of checks and
+    dispatch, or numpy's ~10 us. Agrees with scipy to round-off (tests). A non-finite or singular
+    ``S`` goes to `scipy.linalg.inv` itself, so it raises exactly what filterpy's `update` raised
+    (ValueError, LinAlgError).
     """
-    n = S.shape[0]
-    if n == 1:
-        s = float(S[0, 0])
-        if s != 0.0 and math.isfinite(s):
-            return np.array([[1.0 / s]])
-    elif n == 2:
-        (a, b), (c, d) = S.tolist()
-        det = a * d - b * c
-        if det != 0.0 and math.isfinite(det):  # an inf or NaN entry makes det inf or NaN
-            return np.array([[d / det, -b / det], [-c / det, a / det]])
+    inverse = _CLOSED_FORM.get(S.shape[0])
+    if inverse is not None:
+        out = inverse(S.tolist())
+        if out is not None:
+            return np.array(out)
     elif np.isfinite(S).all():
         return np.linalg.inv(S)
     return scipy.linalg.inv(S)
@@ -262,7 +311,7 @@ class Track:
             if self._fq is None or self._fq[0] != dt:
                 self._fq = (dt, m.F(self.x, dt), m.Q(self.x, dt, self.params))
             _, F, Q = self._fq
-            x, P = ekf_predict(self.x, self.P, F @ self.x, F, Q)
+            x, P = F @ self.x, _symmetric(F @ self.P @ F.T + Q)  # ekf_predict, without copying F x
         else:
             x, P = ekf_predict(self.x, self.P, m.fx(self.x, dt), m.F(self.x, dt), m.Q(self.x, dt, self.params))
         if m.angle_index is not None:

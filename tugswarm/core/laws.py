@@ -6,6 +6,11 @@ independent trials side by side: ``groups`` gives each robot's trial, and robots
 see each other (:func:`grouped_potential`). A law must stay decentralised: robot ``i``'s velocity may
 depend only on its own state and on robots of its group within the sensing range.
 
+A tug's daemon needs one row only, its own, every control period. A law may offer that directly
+(:class:`OneRobotLaw`, optional); :func:`velocity_of_one` uses it, or falls back to the batch with the own
+robot as row 0. The batch costs what it costs for all rows (milliseconds for ``capture``), so a law meant to
+run in daemons should implement the one-robot form.
+
 ``paper`` (:class:`PaperLaw`) is the reference: the paper's ``u_i = -k grad_i phi_i`` (eq. 11), with an
 optional speed limit (a saturation that keeps the direction). New laws register themselves in
 :data:`LAWS`; :func:`make_law` builds one by name, and ``tugswarm study --laws a,b`` runs each on the
@@ -14,6 +19,7 @@ same trials.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
@@ -21,7 +27,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from tugswarm.core.field import potential_batch
+from tugswarm.core.field import potential, potential_batch
 # The reference's private evaluation over a given pair list: grouping only changes which pairs exist, so
 # reusing it keeps the arithmetic identical to potential_batch (a rename there fails the import loudly).
 from tugswarm.core.field_batch import _QUERY_SLACK, _field, _in_range, _Scratch
@@ -32,12 +38,14 @@ from tugswarm.core.geometry import Hull
 __all__ = [
     "ControlLaw",
     "LAWS",
+    "OneRobotLaw",
     "PaperLaw",
     "grouped_pairs",
     "grouped_potential",
     "make_law",
     "register_law",
     "saturate",
+    "velocity_of_one",
 ]
 
 
@@ -57,6 +65,54 @@ class ControlLaw(Protocol):
     ) -> NDArray[np.float64]:
         """(M, 2) velocities [m/s] in the body frame for (M, 2) positions; attached robots get 0."""
         ...
+
+
+@runtime_checkable
+class OneRobotLaw(Protocol):
+    """Optional for a :class:`ControlLaw`: one robot's velocity without evaluating the whole batch.
+
+    Not part of :class:`ControlLaw` itself, so laws without it stay valid (:func:`velocity_of_one`
+    falls back to their batch form).
+    """
+
+    def velocity_of_one(
+        self,
+        own: NDArray[np.float64],
+        neighbours: NDArray[np.float64],
+        neighbours_attached: NDArray[np.bool_],
+        hull: Hull,
+        params: FieldParams,
+        field: tuple[float, NDArray[np.float64]] | None = None,
+    ) -> NDArray[np.float64]:
+        """(2,) velocity [m/s] of the free robot at ``own`` (2,) among ``neighbours`` (M, 2).
+
+        Must equal ``velocities(vstack([own, neighbours]), [False, *neighbours_attached], hull,
+        params)[0]`` to round-off. ``field``, when the caller has it, is
+        ``tugswarm.core.field.potential(own, neighbours, hull, params)``: laws built on the paper's
+        field use it instead of evaluating it again; others ignore it.
+        """
+        ...
+
+
+def velocity_of_one(
+    law: ControlLaw,
+    own: NDArray[np.float64],
+    neighbours: NDArray[np.float64],
+    neighbours_attached: NDArray[np.bool_] | None,
+    hull: Hull,
+    params: FieldParams,
+    field: tuple[float, NDArray[np.float64]] | None = None,
+) -> NDArray[np.float64]:
+    """The free robot ``own``'s (2,) velocity under ``law``: its :class:`OneRobotLaw` form if it has one,
+    else its batch with ``own`` as row 0 (never attached) and ``neighbours_attached`` (None = none)."""
+    nbrs = np.asarray(neighbours, dtype=float).reshape(-1, 2)
+    attached_n = np.zeros(len(nbrs), dtype=bool) if neighbours_attached is None else np.asarray(neighbours_attached, dtype=bool)
+    one = getattr(law, "velocity_of_one", None)
+    if one is not None:
+        return np.asarray(one(own, nbrs, attached_n, hull, params, field), dtype=float)
+    positions = np.vstack([np.asarray(own, dtype=float).reshape(1, 2), nbrs])
+    attached = np.concatenate([[False], attached_n])
+    return np.asarray(law.velocities(positions, attached, hull, params)[0], dtype=float)
 
 
 def saturate(velocity: NDArray[np.float64], speed_limit_mps: Any) -> NDArray[np.float64]:
@@ -157,6 +213,26 @@ class PaperLaw:
         _, grad = grouped_potential(positions, hull, params, groups)
         velocity = saturate(-params.k * grad, self.speed_limit_mps)
         return np.where(np.asarray(attached, dtype=bool)[:, None], 0.0, velocity)
+
+    def velocity_of_one(
+        self,
+        own: NDArray[np.float64],
+        neighbours: NDArray[np.float64],
+        neighbours_attached: NDArray[np.bool_],
+        hull: Hull,
+        params: FieldParams,
+        field: tuple[float, NDArray[np.float64]] | None = None,
+    ) -> NDArray[np.float64]:
+        """:class:`OneRobotLaw`: the scalar field (plain Python, tens of microseconds), same saturation.
+
+        The neighbours' attached flags change nothing: in the paper's field an attached robot is an
+        obstacle like any other.
+        """
+        _, grad = potential(own, neighbours, hull, params) if field is None else field
+        u = -params.k * grad
+        speed = math.hypot(u[0], u[1])
+        limit = self.speed_limit_mps
+        return u * (limit / speed) if limit is not None and speed > limit else u
 
 
 LAWS: dict[str, Callable[..., ControlLaw]] = {"paper": PaperLaw}

@@ -88,41 +88,51 @@ def _cv_Q(x: np.ndarray, dt: float, p: EstimatorParams) -> np.ndarray:
     return Q
 
 
+# The barge's model is nonlinear, so F and Q are rebuilt for every prediction: on Python floats
+# (x.tolist(); numpy scalars cost several times more per operation) and one array per matrix.
+
+
 def _barge_fx(x: np.ndarray, dt: float) -> np.ndarray:
     # Position integrates the body velocity rotated by the mid-step heading (second order in r dt).
-    px, py, yaw, u, v, r = x
+    px, py, yaw, u, v, r = x.tolist()
     m = yaw + 0.5 * r * dt
     c, s = math.cos(m), math.sin(m)
     return np.array([px + (c * u - s * v) * dt, py + (s * u + c * v) * dt, yaw + r * dt, u, v, r])
 
 
 def _barge_F(x: np.ndarray, dt: float) -> np.ndarray:
-    _px, _py, yaw, u, v, r = x
+    _px, _py, yaw, u, v, r = x.tolist()
     m = yaw + 0.5 * r * dt
     c, s = math.cos(m), math.sin(m)
     dxdm = (-s * u - c * v) * dt  # d(px')/d(m)
     dydm = (c * u - s * v) * dt
-    F = _EYE6.copy()
-    F[0, 2], F[0, 3], F[0, 4], F[0, 5] = dxdm, c * dt, -s * dt, dxdm * 0.5 * dt
-    F[1, 2], F[1, 3], F[1, 4], F[1, 5] = dydm, s * dt, c * dt, dydm * 0.5 * dt
-    F[2, 5] = dt
-    return F
+    return np.array([
+        [1.0, 0.0, dxdm, c * dt, -s * dt, dxdm * 0.5 * dt],
+        [0.0, 1.0, dydm, s * dt, c * dt, dydm * 0.5 * dt],
+        [0.0, 0.0, 1.0, 0.0, 0.0, dt],
+        [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+    ])
 
 
 def _barge_Q(x: np.ndarray, dt: float, p: EstimatorParams) -> np.ndarray:
     # Body-frame acceleration noise w: v_body += w dt, p_world += R(yaw) w dt^2/2. With R orthogonal
     # the position block stays q dt^3/3 I and the cross block is q dt^2/2 R: PSD by construction.
-    yaw = x[2]
+    yaw = float(x[2])
     c, s = math.cos(yaw), math.sin(yaw)
-    Rm = np.array([[c, -s], [s, c]])
     q, qy = p.barge_accel_psd, p.barge_yaw_accel_psd
-    Q = np.zeros((6, 6))
-    Q[0:2, 0:2] = q * dt**3 / 3.0 * np.eye(2)
-    Q[0:2, 3:5] = q * dt**2 / 2.0 * Rm
-    Q[3:5, 0:2] = Q[0:2, 3:5].T
-    Q[3:5, 3:5] = q * dt * np.eye(2)
-    _put_cv(Q, 2, 5, dt, qy)
-    return Q
+    a, h, d = q * dt**3 / 3.0, q * dt**2 / 2.0, q * dt  # position, cross (times R(yaw)), velocity
+    ay, hy, dy = qy * dt**3 / 3.0, qy * dt**2 / 2.0, qy * dt  # yaw, yaw rate (as _put_cv)
+    hc, hs = h * c, h * s
+    return np.array([
+        [a, 0.0, 0.0, hc, -hs, 0.0],
+        [0.0, a, 0.0, hs, hc, 0.0],
+        [0.0, 0.0, ay, 0.0, 0.0, hy],
+        [hc, hs, 0.0, d, 0.0, 0.0],
+        [-hs, hc, 0.0, 0.0, d, 0.0],
+        [0.0, 0.0, hy, 0.0, 0.0, dy],
+    ])
 
 
 OWN_MODEL = Model("own", 6, _own_fx, _own_F, _own_Q, angle_index=4, linear=True)
