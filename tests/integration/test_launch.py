@@ -99,10 +99,10 @@ def _check_clean(cfg_path: Path, run: Path) -> None:
     assert {i: m["mode"] for i, m in final["tugs"].items()} == dict.fromkeys(("tug1", "tug2", "tug3"), "HOLD")
 
 
-def _wait_for(tmp_path: Path, proc: subprocess.Popen[bytes], pattern: str, timeout_s: float) -> None:
+def _wait_for(tmp_path: Path, proc: subprocess.Popen[bytes], pattern: str, timeout_s: float, count: int = 1) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        if re.search(pattern, _log(tmp_path)):
+        if len(re.findall(pattern, _log(tmp_path))) >= count:
             return
         if proc.poll() is not None:
             pytest.fail(f"launch exited early ({proc.returncode}):\n{_log(tmp_path)[-4000:]}")
@@ -160,3 +160,36 @@ def test_ctrl_c_mid_run_holds_every_tug_stops_everything_and_replays_identically
                             text=True, env=ENV, timeout=600)
     assert replay.returncode == 0, replay.stdout + replay.stderr
     assert replay.stdout.count(": identical: ") == 3, replay.stdout
+
+
+def _pid_of(needle: str, config: Path) -> int | None:
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if str(config).encode() in argv and needle.encode() in argv:
+            return int(entry.name)
+    return None
+
+
+def test_a_killed_daemon_is_reported_and_restarted_into_a_new_mission_log(tmp_path: Path) -> None:
+    proc, cfg = _launch(tmp_path, "--timeout", "300")
+    _wait_for(tmp_path, proc, r"START sent", 120)
+    run = _run_dir(tmp_path)
+    pid = _pid_of("tug2", run / "config.toml")
+    assert pid is not None
+    os.kill(pid, signal.SIGKILL)
+    _wait_for(tmp_path, proc, r"tug2 killed by SIGKILL", 30)
+    _wait_for(tmp_path, proc, r"tug2 restarted \(1/3\)", 10)
+    # back on the fleet: the new daemon's core got the START the launcher repeats while a tug waits
+    _wait_for(tmp_path, proc, r"tug tug2: [^\n]*WAITING -> APPROACH", 90, count=2)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(90) == 130, _log(tmp_path)[-4000:]
+    launch = read_json(run / "launch.json")
+    assert launch["restarts"] == {"tug2": 1}
+    assert [e["kind"] for e in launch["events"] if e["name"] == "tug2"] == ["exited", "restarted"]
+    assert (run / "tugs" / "tug2" / "mission-1.mcap").stat().st_size > 0
+    _check_clean(cfg, run)

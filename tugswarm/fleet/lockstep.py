@@ -38,11 +38,11 @@ import numpy as np
 from tugswarm.codec import payloads
 from tugswarm.codec.mavlink import DROP_KEYS, MavlinkSession
 from tugswarm.config import config_to_table
-from tugswarm.core.bridge import BRIDGE_ID, BridgeCore
-from tugswarm.core.events import InputDropped, Tick
 from tugswarm.core import vehicle as vh
-from tugswarm.core.modes import Phase as CorePhase
+from tugswarm.core.bridge import BridgeCore
+from tugswarm.core.events import InputDropped, Tick
 from tugswarm.core.messages import BargePose, FleetCommand, FleetCommandKind, Phase, TugStatus
+from tugswarm.core.modes import Phase as CorePhase
 from tugswarm.fleet.sitl_node import TRUTH_PUBLISH_HZ, truth_message
 from tugswarm.fleet.status import ISSUER, FleetMonitor
 from tugswarm.fleet.truth import TruthRecorder
@@ -50,6 +50,7 @@ from tugswarm.loop import build, pump
 from tugswarm.record.records import CoreOut, MavlinkIn, MavlinkOut, TickIn, ZenohIn, ZenohOut
 
 __all__ = ["LinkModel", "LockstepOptions", "Outcome", "Lockstep", "ISSUER"]
+
 
 def _scheduler(config: Any) -> Any:
     """The daemon's tick scheduler, built as `tugswarm.daemon.TugDaemon` builds it."""
@@ -77,6 +78,8 @@ class LinkModel:
 
 @dataclass(frozen=True, slots=True)
 class LockstepOptions:
+    """How the in-memory transports behave and what the run writes (the config gives everything else)."""
+
     mavlink: LinkModel = field(default_factory=lambda: LinkModel(latency_s=0.002))
     """Autopilot links (a serial/UDP link of a few ms)."""
     zenoh: LinkModel = field(default_factory=lambda: LinkModel(latency_s=0.001))
@@ -94,6 +97,8 @@ class LockstepOptions:
 
 @dataclass(frozen=True, slots=True)
 class Outcome:
+    """How a lock-step run ended."""
+
     reason: Literal["grasp", "timeout", "interrupted"]
     start_t_s: float | None
     """Sim time of the START command (None if the fleet never got ready)."""
