@@ -195,3 +195,18 @@ def test_report_and_plot_commands_on_a_tiny_run_directory(tmp_path: Path, capsys
     assert runplots.main([str(tmp_path)]) == 0
     assert all((tmp_path / "figures" / f).stat().st_size > 1000 for f in runplots.FIGURES)
     assert report.main([str(tmp_path / "nope")]) == 2
+
+
+def test_monitor_without_a_sitl_uses_the_tugs_states_and_the_barge_pose() -> None:
+    from tests.helpers import neighbour_state
+    from tugswarm.core.messages import BargePose
+
+    mon = FleetMonitor(make_config(sitl__enabled=False))
+    for i, (x, y) in zip(("tug1", "tug2", "tug3"), ((0.0, 0.6), (-2.0, 0.0), (0.8, 0.6))):
+        mon.on_message(neighbour_state(5.0, 1, i, x, y), 5.0)
+    assert "sep_min=-" in mon.line(5.0)  # no barge pose yet
+    mon.on_message(BargePose(seq=1, t=5.0, x_m=0.0, y_m=0.0, yaw_rad=0.0, vx_mps=0.0, vy_mps=0.0, yaw_rate_radps=0.0,
+                             cov_xx_m2=1e-4, cov_xy_m2=0.0, cov_yy_m2=1e-4, var_yaw_rad2=1e-4), 5.0)
+    mon.on_message(_status("tug1", Phase.ATTACHED, 5.0), 5.0)
+    line = mon.line(5.0)
+    assert "attached 1/3" in line and "sep_min=0.30 m" in line and "q=0.35" in line

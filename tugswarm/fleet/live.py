@@ -97,9 +97,11 @@ class LiveLaunch:
         bus.subscribe(payloads.tug_key_pattern(fleet, "state"), capacity=4096)
         bus.subscribe(barge_status_key(fleet), capacity=64)
         bus.subscribe(payloads.truth_key(fleet), capacity=64)
+        bus.subscribe(payloads.barge_pose_key(fleet), capacity=64)  # positions without a SITL (status line)
         bus.declare_publisher(payloads.cmd_key(fleet), "fleet-cmd", reliable=True)
         bus.declare_token(payloads.alive_key(fleet, "launcher", ISSUER))
-        self._kinds = {payloads.truth_key(fleet): "sitl-truth", barge_status_key(fleet): "tug-status"}
+        self._kinds = {payloads.truth_key(fleet): "sitl-truth", barge_status_key(fleet): "tug-status",
+                       payloads.barge_pose_key(fleet): "barge-pose"}
 
     def _drain(self) -> None:
         t = self.now()

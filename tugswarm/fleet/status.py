@@ -7,7 +7,8 @@ tugs, the elapsed sim time, and warnings. The live launcher feeds it from its ze
 the lock-step engine from its in-memory bus: one monitor, so both show (and record) the same thing.
 
 Where the numbers come from: positions, attachment and the barge pose are the SITL's ground truth
-when there is one, else the tugs' own published states (real vehicles). ``phi`` is
+when there is one, else (real vehicles) the tugs' own published states, the barge bridge's pose and
+the tugs' ATTACHED statuses. ``phi`` is
 `tugswarm.core.field_batch.potential_batch` of the tug positions in the barge frame; ``q`` the
 max-transfer metric (`tugswarm.core.grasp.max_transfer`) over the attached tugs' closest hull points; separation is the
 closest pair's centre distance minus two ``field.robot_radius`` (comparable with ``field.dmin``).
@@ -28,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from tugswarm.core.bridge import BRIDGE_ID
-from tugswarm.core.messages import Phase, SitlTruth, TugState, TugStatus
+from tugswarm.core.messages import BargePose, Phase, SitlTruth, TugState, TugStatus
 
 __all__ = ["FleetMonitor", "View", "status_record", "ISSUER"]
 
@@ -83,6 +84,7 @@ class FleetMonitor:
         self.ids = [t.id for t in config.tugs]
         self.tugs = {i: _Tug() for i in self.ids}
         self.truth: SitlTruth | None = None
+        self.barge_pose: BargePose | None = None
         self.bridge: TugStatus | None = None
         self.statuses: list[dict[str, Any]] = []
         self.silent_after_s = silent_after_s if silent_after_s is not None else max(3.0, 3.0 / config.rates.status_hz)
@@ -99,6 +101,8 @@ class FleetMonitor:
             tug = self.tugs.get(msg.tug_id)
             if tug is not None:
                 tug.state = msg
+        elif isinstance(msg, BargePose):
+            self.barge_pose = msg
         elif isinstance(msg, SitlTruth):
             self.truth = msg
             sep = self._separation()
@@ -145,7 +149,12 @@ class FleetMonitor:
                 return None
             xy = np.array([[by_id[i].x_m, by_id[i].y_m] for i in self.ids])
             return xy, np.array(self.attached_flags()), self.truth.barge_x_m, self.truth.barge_y_m, self.truth.barge_yaw_rad
-        return None  # without a SITL the tugs' own states give positions but no barge pose here
+        states = [self.tugs[i].state for i in self.ids]
+        b = self.barge_pose
+        if b is None or any(st is None for st in states):
+            return None
+        xy = np.array([[st.x_m, st.y_m] for st in states if st is not None])  # real vehicles: their estimates
+        return xy, np.array(self.attached_flags()), b.x_m, b.y_m, b.yaw_rad
 
     def _separation(self) -> float | None:
         got = self._positions()
