@@ -56,6 +56,10 @@ def _layout(kind: str, n: int, rng: np.random.Generator, ds: float) -> np.ndarra
         return np.column_stack((rng.uniform(0.0, n * ds / 4, n), np.full(n, 3.0)))
     if kind == "far":  # a cluster 1e5 m from the origin (coordinates much larger than cells)
         return 1e5 + rng.uniform(0.0, 4.0 * ds, size=(n, 2))
+    if kind == "isolated":  # a lattice at 3 ds: the grid path with no pair at all
+        k = int(np.ceil(np.sqrt(n)))
+        g = np.stack(np.meshgrid(np.arange(k), np.arange(k)), axis=-1).reshape(-1, 2)
+        return g[:n] * 3.0 * ds
     if kind == "sparse":  # a huge area: the grid would be mostly empty, the KD-tree takes over
         pts = rng.uniform(-1e4, 1e4, size=(n, 2))
         if n:
@@ -64,7 +68,7 @@ def _layout(kind: str, n: int, rng: np.random.Generator, ds: float) -> np.ndarra
     raise AssertionError(kind)
 
 
-@pytest.mark.parametrize("kind", ["uniform", "clump", "grid", "line", "far", "sparse"])
+@pytest.mark.parametrize("kind", ["uniform", "clump", "grid", "line", "far", "isolated", "sparse"])
 @pytest.mark.parametrize("n", [0, 1, 2, 64, 65, 300])
 def test_search_finds_exactly_the_brute_force_pairs(kind: str, n: int) -> None:
     rng = np.random.default_rng(n * 7 + len(kind))
@@ -210,3 +214,37 @@ def test_projection_into_kept_scratch_equals_the_allocating_one() -> None:
         got = hull._project_arrays(x, y, scratch)
         for g, w in zip(got, want, strict=True):
             assert g.dtype == w.dtype and g.tobytes() == w.tobytes()
+
+
+def test_verlet_field_with_groups_equals_each_trial_alone() -> None:
+    """Independent trials flattened into one array, labels interleaved and not 0..G-1: each
+    trial's rows equal potential_batch of that trial alone, bit for bit, step after step (and
+    laws.grouped_potential, which composes the same terms, to 1e-12)."""
+    from tugswarm.core.laws import grouped_potential
+
+    rng = np.random.default_rng(17)
+    params = FieldParams(1.0, 0.25, 10.0, 2.0, 2.0, 8.0, robot_radius=0.05)
+    trials, n = 5, 60
+    pos = rng.uniform(-4.0, 4.0, size=(trials * n, 2))  # every trial in the same region
+    labels = np.array([7, 3, 100, 0, 42])[rng.permutation(np.repeat(np.arange(trials), n))]
+    field = BatchField(HULL, params, skin_m=0.3)
+    for _ in range(15):
+        phi, grad = field(pos, labels)
+        for g in np.unique(labels):
+            rows = labels == g
+            ref_phi, ref_grad = potential_batch(pos[rows], HULL, params)
+            assert phi[rows].tobytes() == ref_phi.tobytes()
+            assert grad[rows].tobytes() == ref_grad.tobytes()
+        _, dense = np.unique(labels, return_inverse=True)
+        other = grouped_potential(pos, HULL, params, dense)
+        assert np.allclose(phi, other[0], rtol=1e-12, atol=1e-12)
+        assert np.allclose(grad, other[1], rtol=1e-12, atol=1e-12)
+        pos = pos - 0.05 * params.k * grad / np.maximum(1.0, np.hypot(*grad.T) * params.k)[:, None]
+    assert 1 < field.builds < 15
+    builds = field.builds
+    field(pos)  # no groups any more: one swarm, so the list is rebuilt
+    assert field.builds == builds + 1
+    with pytest.raises(ValueError, match="groups"):
+        field(pos, labels[:-1])
+    with pytest.raises(ValueError, match="groups"):
+        field(pos, labels.astype(float))

@@ -28,102 +28,27 @@ from typing import Any
 
 import numpy as np
 
-from tugswarm.core.field_pairs import candidate_pairs
+from tugswarm.core.field_pairs import (
+    QUERY_SLACK,
+    Pairs,
+    Scratch,
+    candidate_pairs,
+    check_positions,
+    neighbour_pairs,
+    pairs_in_range,
+    xy_columns,
+)
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.field_terms import BETA_COLLISION, SD_TINY, obstacle_function
 from tugswarm.core.geometry import Hull
 
 __all__ = ["BatchField", "neighbour_pairs", "potential_batch"]
 
-# Searches use a cut-off slightly wider than the range and the exact filter is our own arithmetic,
-# so the pair set is exactly {clearance < ds} as in the one-robot path.
-_QUERY_SLACK = 1e-9
-
-_Pairs = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
-
-
-def _positions(positions: Any) -> np.ndarray:
-    p = np.asarray(positions, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 2:
-        raise ValueError(f"positions: must have shape (N, 2), got {p.shape}")
-    if not np.all(np.isfinite(p)):
-        raise ValueError("positions: must be finite (found NaN or inf)")
-    return p
-
-
-def _columns(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1])
-
-
-class _Scratch:
-    """Scratch arrays by name. ``keep=True`` (a :class:`BatchField`'s): kept from call to call and
-    handed out as views of the requested length, with 25 % headroom when they grow. Otherwise
-    (one-shot calls) plain new arrays, freed as soon as the caller drops them."""
-
-    __slots__ = ("_arrays",)
-
-    def __init__(self, keep: bool = False) -> None:
-        self._arrays: dict[str, np.ndarray] | None = {} if keep else None
-
-    def __call__(self, name: str, size: int, dtype: Any = np.float64) -> np.ndarray:
-        if self._arrays is None:
-            return np.empty(size, dtype)
-        a = self._arrays.get(name)
-        if a is None or len(a) < size:
-            a = np.empty(size + size // 4, dtype)
-            self._arrays[name] = a
-        return a[:size]
-
-
-def _in_range(
-    x: np.ndarray, y: np.ndarray, i: np.ndarray, j: np.ndarray, p: FieldParams,
-    work: _Scratch | None = None,
-) -> _Pairs:
-    """The candidate pairs whose clearance ``|r_i - r_j| - 2 rho`` is below ``ds``, with
-    ``dx, dy = r_i - r_j`` and ``dist``; order kept. With ``work`` the results are its arrays."""
-    m = len(i)
-    w = _Scratch() if work is None else work
-    dx, dy, dist = w("cand.dx", m), w("cand.dy", m), w("cand.dist", m)
-    np.take(x, i, out=dx)
-    np.take(x, j, out=dist)
-    dx -= dist
-    np.take(y, i, out=dy)
-    np.take(y, j, out=dist)
-    dy -= dist
-    np.multiply(dx, dx, out=dist)
-    tmp = w("cand.tmp", m)
-    np.multiply(dy, dy, out=tmp)
-    dist += tmp
-    np.sqrt(dist, out=dist)
-    np.subtract(dist, 2.0 * p.robot_radius, out=tmp)
-    keep = w("cand.keep", m, np.bool_)
-    np.less(tmp, p.ds, out=keep)
-    if np.all(keep):
-        return i, j, dx, dy, dist
-    k = np.flatnonzero(keep)
-    mk = len(k)
-    out = (w("pair.i", mk, np.int64), w("pair.j", mk, np.int64), w("pair.dx", mk),
-           w("pair.dy", mk), w("pair.dist", mk))
-    for src, dst in zip((i, j, dx, dy, dist), out):
-        np.take(src, k, out=dst)
-    return out
-
-
-def neighbour_pairs(positions: Any, params: FieldParams) -> _Pairs:
-    """Pairs of robots within range of each other's field, in canonical order.
-
-    Returns:
-        ``(i, j, dx, dy, dist)``: int64 arrays ``i < j`` sorted by ``(i, j)``, with
-        ``dx, dy = r_i - r_j`` and ``dist = |r_i - r_j|``, for every pair whose clearance
-        ``dist - 2 rho`` is below ``ds`` (i.e. centre distance below ``params.neighbour_range``).
-
-    Raises:
-        ValueError: naming ``positions`` if not a finite (N, 2) array.
-    """
-    x, y = _columns(_positions(positions))
-    i, j = candidate_pairs(x, y, params.neighbour_range * (1.0 + _QUERY_SLACK))
-    return _in_range(x, y, i, j, params)
-
+# Earlier private names, which tugswarm.core.laws imports to run this evaluation over its own
+# (grouped) pair lists; the public ones live in tugswarm.core.field_pairs.
+_QUERY_SLACK = QUERY_SLACK
+_Scratch = Scratch
+_in_range = pairs_in_range
 
 # ------------------------------------------------------------------------- the field
 def potential_batch(
@@ -143,10 +68,10 @@ def potential_batch(
     Raises:
         ValueError: naming ``positions`` if not a finite (N, 2) array.
     """
-    x, y = _columns(_positions(positions))
-    i, j = candidate_pairs(x, y, params.neighbour_range * (1.0 + _QUERY_SLACK))
-    work = _Scratch()
-    return _field(x, y, hull, params, _in_range(x, y, i, j, params, work), work)
+    x, y = xy_columns(check_positions(positions))
+    i, j = candidate_pairs(x, y, params.neighbour_range * (1.0 + QUERY_SLACK))
+    work = Scratch()
+    return _field(x, y, hull, params, pairs_in_range(x, y, i, j, params, work), work)
 
 
 class BatchField:
@@ -159,6 +84,10 @@ class BatchField:
     ``c = 0``, so dropping them is exact; the list is in ``(i, j)`` order, so the arithmetic is
     that of :func:`potential_batch` operation for operation. It also keeps its scratch arrays,
     so a call allocates little more than its results.
+
+    With ``groups`` it evaluates independent trials flattened into one array (as
+    :func:`tugswarm.core.laws.grouped_potential` does): robots see only robots of their own group,
+    and each group's rows equal ``potential_batch`` of that group alone, bit for bit.
 
     Not thread-safe (it is the simulation's own state). ``builds`` and ``calls`` count rebuilds
     and evaluations.
@@ -173,8 +102,8 @@ class BatchField:
         ValueError: naming ``skin_m`` unless it is finite and > 0.
     """
 
-    __slots__ = ("hull", "params", "skin_m", "builds", "calls", "_ref", "_i", "_j", "_limit2",
-                 "_work")
+    __slots__ = ("hull", "params", "skin_m", "builds", "calls", "_ref", "_groups", "_i", "_j",
+                 "_limit2", "_work")
 
     def __init__(self, hull: Hull, params: FieldParams, skin_m: float | None = None) -> None:
         skin = 0.25 * params.neighbour_range if skin_m is None else float(skin_m)
@@ -183,27 +112,45 @@ class BatchField:
         self.hull, self.params, self.skin_m = hull, params, skin
         self.builds = self.calls = 0
         self._ref = np.zeros((0, 2))
+        self._groups: np.ndarray | None = None
         self._i = self._j = np.zeros(0, dtype=np.int64)
         self._limit2 = 0.25 * skin * skin
-        self._work = _Scratch(keep=True)
+        self._work = Scratch(keep=True)
 
-    def __call__(self, positions: Any) -> tuple[np.ndarray, np.ndarray]:
-        """``(phi, grad)`` exactly as ``potential_batch(positions, hull, params)``.
+    def __call__(self, positions: Any, groups: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(phi, grad)`` exactly as ``potential_batch(positions, hull, params)`` (per group).
+
+        Args:
+            positions: (N, 2) robot positions in the barge body frame (m), finite.
+            groups: optional (N,) integer labels, one per independent trial; None = one swarm.
 
         Raises:
-            ValueError: naming ``positions`` if not a finite (N, 2) array.
+            ValueError: naming ``positions`` if not a finite (N, 2) array, ``groups`` if not
+                (N,) integers.
         """
-        p = _positions(positions)
-        x, y = _columns(p)
-        if self.builds == 0 or self._moved(x, y):
-            cut = (self.params.neighbour_range + self.skin_m) * (1.0 + _QUERY_SLACK)
-            self._i, self._j = candidate_pairs(x, y, cut)
+        p = check_positions(positions)
+        x, y = xy_columns(p)
+        if groups is not None:
+            groups = np.asarray(groups)
+            if groups.shape != (len(p),) or not np.issubdtype(groups.dtype, np.integer):
+                raise ValueError(f"groups: must be (N,) = ({len(p)},) integers, got "
+                                 f"{groups.dtype} {groups.shape}")
+        if self.builds == 0 or self._regrouped(groups) or self._moved(x, y):
+            cut = (self.params.neighbour_range + self.skin_m) * (1.0 + QUERY_SLACK)
+            labels = None if groups is None else np.unique(groups, return_inverse=True)[1]
+            self._i, self._j = candidate_pairs(x, y, cut, labels)
             self._ref = p.copy()
+            self._groups = None if groups is None else groups.copy()
             self.builds += 1
         self.calls += 1
         w = self._work
         return _field(x, y, self.hull, self.params,
-                      _in_range(x, y, self._i, self._j, self.params, w), w)
+                      pairs_in_range(x, y, self._i, self._j, self.params, w), w)
+
+    def _regrouped(self, groups: np.ndarray | None) -> bool:
+        if groups is None or self._groups is None:
+            return (groups is None) != (self._groups is None)
+        return not np.array_equal(groups, self._groups)
 
     def _moved(self, x: np.ndarray, y: np.ndarray) -> bool:
         """True when the list may miss a pair: a new robot count or a move beyond skin / 2."""
@@ -220,8 +167,8 @@ class BatchField:
         return bool(dx.max(initial=0.0) > self._limit2)
 
 
-def _field(x: np.ndarray, y: np.ndarray, hull: Hull, params: FieldParams, pairs: _Pairs,
-           work: _Scratch) -> tuple[np.ndarray, np.ndarray]:
+def _field(x: np.ndarray, y: np.ndarray, hull: Hull, params: FieldParams, pairs: Pairs,
+           work: Scratch) -> tuple[np.ndarray, np.ndarray]:
     # Divisions by zero happen only in lanes that are overwritten right after (sd = 0, dist = 0,
     # b = 0, rn = 0); the result is checked finite by the tests, not by warnings.
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -229,7 +176,7 @@ def _field(x: np.ndarray, y: np.ndarray, hull: Hull, params: FieldParams, pairs:
 
 
 def _terms(x: np.ndarray, y: np.ndarray, hull: Hull, params: FieldParams, i: np.ndarray,
-           j: np.ndarray, dx: np.ndarray, dy: np.ndarray, dist: np.ndarray, work: _Scratch
+           j: np.ndarray, dx: np.ndarray, dy: np.ndarray, dist: np.ndarray, work: Scratch
            ) -> tuple[np.ndarray, np.ndarray]:
     n, m = len(x), len(i)
     rho, ds, ds2, scale = params.robot_radius, params.ds, params.ds2, params.b_scale

@@ -1,5 +1,10 @@
 """Neighbour search of the batch field: every pair of robots closer than a cut-off, in O(N).
 
+:func:`neighbour_pairs` is the public face (re-exported by :mod:`tugswarm.core.field_batch`);
+:func:`candidate_pairs` and :func:`pairs_in_range` are its two halves, which
+:class:`~tugswarm.core.field_batch.BatchField` calls separately (a Verlet list is candidates at a
+wider cut-off, filtered to the range at every step), and :class:`Scratch` their shared workspace.
+
 Cell list: robots are sorted into square cells of side ``cut / 2`` by numpy's radix sort of the
 (16-bit) cell ids; a pair closer than ``cut`` is then at most two cells apart in x and in y. For a
 robot in cell ``(cx, cy)`` the candidates later in the sorted order are three contiguous runs of
@@ -17,10 +22,27 @@ The result is put in canonical ``(i, j)`` order, so it does not depend on how it
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["candidate_pairs"]
+from tugswarm.core.field_params import FieldParams
+
+__all__ = [
+    "QUERY_SLACK",
+    "Pairs",
+    "Scratch",
+    "candidate_pairs",
+    "check_positions",
+    "neighbour_pairs",
+    "pairs_in_range",
+    "xy_columns",
+]
+
+# Searches use a cut-off slightly wider than the range and the exact filter is our own arithmetic,
+# so the pair set is exactly {clearance < ds} as in the one-robot path.
+QUERY_SLACK = 1e-9
 
 # Cell grids larger than this (cells per robot, plus a constant) use the KD-tree instead: the
 # grid's per-cell arrays would cost more than the tree. It also bounds the cell coordinates, so
@@ -29,8 +51,95 @@ _CELLS_PER_ROBOT = 16
 _CELLS_FLOOR = 1 << 16
 _ALL_PAIRS_UP_TO = 64
 
+Pairs = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
-def candidate_pairs(x: np.ndarray, y: np.ndarray, cut: float) -> tuple[np.ndarray, np.ndarray]:
+
+def check_positions(positions: Any) -> np.ndarray:
+    p = np.asarray(positions, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ValueError(f"positions: must have shape (N, 2), got {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError("positions: must be finite (found NaN or inf)")
+    return p
+
+
+def xy_columns(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1])
+
+
+class Scratch:
+    """Scratch arrays by name. ``keep=True`` (a :class:`BatchField`'s): kept from call to call and
+    handed out as views of the requested length, with 25 % headroom when they grow. Otherwise
+    (one-shot calls) plain new arrays, freed as soon as the caller drops them."""
+
+    __slots__ = ("_arrays",)
+
+    def __init__(self, keep: bool = False) -> None:
+        self._arrays: dict[str, np.ndarray] | None = {} if keep else None
+
+    def __call__(self, name: str, size: int, dtype: Any = np.float64) -> np.ndarray:
+        if self._arrays is None:
+            return np.empty(size, dtype)
+        a = self._arrays.get(name)
+        if a is None or len(a) < size:
+            a = np.empty(size + size // 4, dtype)
+            self._arrays[name] = a
+        return a[:size]
+
+
+def pairs_in_range(
+    x: np.ndarray, y: np.ndarray, i: np.ndarray, j: np.ndarray, p: FieldParams,
+    work: Scratch | None = None,
+) -> Pairs:
+    """The candidate pairs whose clearance ``|r_i - r_j| - 2 rho`` is below ``ds``, with
+    ``dx, dy = r_i - r_j`` and ``dist``; order kept. With ``work`` the results are its arrays."""
+    m = len(i)
+    w = Scratch() if work is None else work
+    dx, dy, dist = w("cand.dx", m), w("cand.dy", m), w("cand.dist", m)
+    np.take(x, i, out=dx)
+    np.take(x, j, out=dist)
+    dx -= dist
+    np.take(y, i, out=dy)
+    np.take(y, j, out=dist)
+    dy -= dist
+    np.multiply(dx, dx, out=dist)
+    tmp = w("cand.tmp", m)
+    np.multiply(dy, dy, out=tmp)
+    dist += tmp
+    np.sqrt(dist, out=dist)
+    np.subtract(dist, 2.0 * p.robot_radius, out=tmp)
+    keep = w("cand.keep", m, np.bool_)
+    np.less(tmp, p.ds, out=keep)
+    if np.all(keep):
+        return i, j, dx, dy, dist
+    k = np.flatnonzero(keep)
+    mk = len(k)
+    out = (w("pair.i", mk, np.int64), w("pair.j", mk, np.int64), w("pair.dx", mk),
+           w("pair.dy", mk), w("pair.dist", mk))
+    for src, dst in zip((i, j, dx, dy, dist), out):
+        np.take(src, k, out=dst)
+    return out
+
+
+def neighbour_pairs(positions: Any, params: FieldParams) -> Pairs:
+    """Pairs of robots within range of each other's field, in canonical order.
+
+    Returns:
+        ``(i, j, dx, dy, dist)``: int64 arrays ``i < j`` sorted by ``(i, j)``, with
+        ``dx, dy = r_i - r_j`` and ``dist = |r_i - r_j|``, for every pair whose clearance
+        ``dist - 2 rho`` is below ``ds`` (i.e. centre distance below ``params.neighbour_range``).
+
+    Raises:
+        ValueError: naming ``positions`` if not a finite (N, 2) array.
+    """
+    x, y = xy_columns(check_positions(positions))
+    i, j = candidate_pairs(x, y, params.neighbour_range * (1.0 + QUERY_SLACK))
+    return pairs_in_range(x, y, i, j, params)
+
+
+def candidate_pairs(
+    x: np.ndarray, y: np.ndarray, cut: float, groups: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """``(i, j)`` int64, ``i < j``, sorted by ``(i, j)``: every pair closer than ``cut``.
 
     A superset, to rounding, of ``{(i, j): |r_i - r_j| < cut}`` (the all-pairs path returns every
@@ -39,16 +148,27 @@ def candidate_pairs(x: np.ndarray, y: np.ndarray, cut: float) -> tuple[np.ndarra
     Args:
         x, y: (N,) contiguous float64 coordinates (finite), N < 2**31.
         cut: cut-off distance (> 0), same unit.
+        groups: optional (N,) labels ``0 .. G-1`` (int64): only pairs within a group are returned
+            (independent trials flattened into one array). The grid puts each group in its own
+            band of columns; distances are always computed from ``x, y`` themselves.
     """
     n = len(x)
     if n <= _ALL_PAIRS_UP_TO:  # already in canonical order
         i, j = np.triu_indices(n, 1)
-        return i.astype(np.int64), j.astype(np.int64)
-    found = _grid_candidates(x, y, cut)
+        i, j = i.astype(np.int64), j.astype(np.int64)
+        if groups is not None:
+            same = np.flatnonzero(groups[i] == groups[j])
+            i, j = i[same], j[same]
+        return i, j
+    found = _grid_candidates(x, y, cut, groups)
     if found is None:
-        tree = cKDTree(np.column_stack((x, y)), balanced_tree=False, compact_nodes=False)
+        sx = x if groups is None else x + groups * (float(np.ptp(x)) + 4.0 * cut + 1.0)
+        tree = cKDTree(np.column_stack((sx, y)), balanced_tree=False, compact_nodes=False)
         raw = tree.query_pairs(cut, output_type="ndarray")
         ia, ib = raw[:, 0].astype(np.int64), raw[:, 1].astype(np.int64)
+        if groups is not None:
+            same = np.flatnonzero(groups[ia] == groups[ib])
+            ia, ib = ia[same], ib[same]
     else:
         ia, ib = found
     # canonical order: sort the keys (min << 32 | max)
@@ -63,15 +183,18 @@ def candidate_pairs(x: np.ndarray, y: np.ndarray, cut: float) -> tuple[np.ndarra
 
 
 def _grid_candidates(
-    x: np.ndarray, y: np.ndarray, cut: float
+    x: np.ndarray, y: np.ndarray, cut: float, groups: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Unordered original indices ``(a, b)`` of the pairs with squared distance below ``cut^2``
-    (each pair once), by the cell list; None when the grid would be too large."""
+    (each pair once, within a group if ``groups``), by the cell list; None when the grid would
+    be too large."""
     n = len(x)
     inv = 2.0 / cut
     fx = x - x.min()
     fx *= inv
     np.floor(fx, out=fx)
+    if groups is not None:  # group g in columns g (W + 2) + [0, W): runs reach 2 columns only
+        fx += groups * (float(fx.max()) + 3.0)
     fy = y - y.min()
     fy *= inv
     np.floor(fy, out=fy)
@@ -104,7 +227,7 @@ def _grid_candidates(
     own = run % n
     b = lo[run]
     hi = hi[run]
-    found_a, found_b = [], []
+    found_a, found_b = [run[:0]], [run[:0]]  # (none, if no run is open)
     while b.size:  # one step along every open run
         dx = xs[own]
         dx -= xs[b]
