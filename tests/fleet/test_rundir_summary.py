@@ -135,6 +135,11 @@ def test_summary_grasp_time_separation_quality_failsafes_and_counters() -> None:
     assert s["collisions"] == 0 and s["incidents"] == {"barge_impact": 1}
     assert s["all_hold"] and s["run"] == {"mode": "lockstep"}
     json.dumps(s)  # JSON-able
+    # a launch that ended (timeout) at t = 6 s: tug3's docking at 7 s, during the final HOLD, does not count
+    late = summarise(cfg, _truth(ids, t, xy, att, pts), incidents, final, statuses,
+                     {"start_t_s": 1.0, "end_t_s": 6.0, "reason": "timeout"})
+    assert not late["grasped"] and late["time_to_grasp_s"] is None
+    assert late["attached"] == {"tug1": True, "tug2": True, "tug3": False} and late["attach_points_m"]["tug3"] is None
 
 
 def test_summary_without_grasp_and_without_a_sitl() -> None:

@@ -7,12 +7,13 @@ same files, so one function summarises both, and ``tugswarm report --recompute``
 
 Keys (units in the names; times are sim seconds):
 
-- ``grasped``: every tug attached at the end (SITL truth; without a SITL, every tug's last status
-  ATTACHED); ``outcome``: ``grasp`` / ``timeout`` / ``interrupted`` (why the launch ended).
+- ``grasped``: every tug attached when the launch decided to end (``launch.json``'s ``end_t_s``; SITL
+  truth; without a SITL, every tug's last status ATTACHED); ``outcome``: ``grasp`` / ``timeout`` /
+  ``interrupted`` / ``failed`` (why the launch ended).
 - ``start_t_s``, ``grasp_t_s``, ``time_to_grasp_s``: the START command, the first truth row with
   every tug attached (10 Hz rows), and their difference (None without grasp).
-- ``attached``, ``attach_t_s``, ``attach_points_m``: per tug, attached at the end, when it first
-  attached, and its bow contact point in the barge frame at the end.
+- ``attached``, ``attach_t_s``, ``attach_points_m``: per tug, attached at the end (as ``grasped``),
+  when it first attached, and its bow contact point in the barge frame then.
 - ``min_separation_m`` (+ ``_pair``, ``_t_s``): the closest approach of two tugs over the run,
   centre distance minus two ``field.robot_radius`` (comparable with ``field.dmin``).
 - ``collisions``: tug-tug collision incidents; ``incidents``: every kind counted.
@@ -94,16 +95,21 @@ def summarise(config: Any, truth: Truth | None, incidents: list[dict[str, Any]],
     q_final = None
     if truth is not None and len(truth.t):
         after = truth.t >= (start_t if start_t is not None else 0.0) - 1e-9
-        att = truth.attached
+        end_t = launch.get("end_t_s")
+        # the outcome is the state when the launch decided to end (a tug that docks during the final
+        # HOLD period does not turn a timeout into a grasp)
+        e = int(np.searchsorted(truth.t, end_t + 1e-6) - 1) if end_t is not None else len(truth.t) - 1
+        e = min(max(e, 0), len(truth.t) - 1)
+        att = truth.attached[: e + 1]
         for k, i in enumerate(ids):
             attached[i] = bool(att[-1, k])
-            hits = np.flatnonzero(att[:, k] & after)
+            hits = np.flatnonzero(att[:, k] & after[: e + 1])
             attach_t[i] = _r(float(truth.t[hits[0]]), 3) if hits.size else None
-            p = truth.attach_points[-1, k]
-            points[i] = None if np.isnan(p[0]) else [_r(p[0]), _r(p[1])]
-        full = np.flatnonzero(att.all(axis=1) & after)
+            p = truth.attach_points[e, k]
+            points[i] = None if np.isnan(p[0]) or not attached[i] else [_r(p[0]), _r(p[1])]
+        full = np.flatnonzero(att.all(axis=1) & after[: e + 1])
         grasp_t = float(truth.t[full[0]]) if full.size and bool(att[-1].all()) else None
-        pts = np.nan_to_num(truth.attach_points[-1])
+        pts = np.nan_to_num(truth.attach_points[e])
         q_final = float(max_transfer(pts, att[-1]))
         sep, pair, sep_t = _min_separation(truth, config.field.robot_radius)
     else:
