@@ -37,8 +37,8 @@ from tugswarm.core.bridge import BRIDGE_ID, BridgeCore
 from tugswarm.core.commands import LogRecord
 from tugswarm.core.events import InputDropped, Tick
 from tugswarm.core.messages import BargePose, TugStatus
-from tugswarm.daemon import CLOCKS, EXIT_CORE, EXIT_OK, EXIT_TRANSPORT, EXIT_USAGE, StopFlag, make_clock, open_bus, \
-    wait_sim_clock, wall_delay
+from tugswarm.daemon import EXIT_CORE, EXIT_OK, EXIT_TRANSPORT, EXIT_USAGE
+from tugswarm.shell import CLOCKS, StopFlag, make_clock, open_bus, wait_sim_clock, wall_delay
 from tugswarm.transport.clock import Clock
 from tugswarm.transport.mavlink_link import MavlinkLink, parse_address
 from tugswarm.zenoh_plan import plan

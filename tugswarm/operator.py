@@ -32,7 +32,7 @@ from tugswarm.codec import payloads
 from tugswarm.codec.errors import DecodeError
 from tugswarm.config import ConfigError, FleetConfig, load_config
 from tugswarm.core.messages import FleetCommand, FleetCommandKind, Health, Phase, SitlTruth, TugState, TugStatus
-from tugswarm.daemon import StopFlag, open_bus
+from tugswarm.shell import StopFlag, open_bus
 from tugswarm.zenoh_plan import plan
 
 __all__ = ["main", "FleetView", "send_command", "collect", "format_table"]

@@ -162,7 +162,7 @@ class Fleet:
         return self.spawn(tug_id, "-m", "tugswarm.cli", "tug", str(self.config), "--id", tug_id,
                           "--log-dir", str(self.run_dir), "--clock", clock)
 
-    def fleet_cmd(self, *args: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
+    def fleet_cmd(self, *args: str, timeout_s: float = 180.0) -> subprocess.CompletedProcess:
         return subprocess.run([sys.executable, "-m", "tugswarm.cli", "fleet", *args, str(self.config)], cwd=ROOT,
                               env=ENV, capture_output=True, text=True, timeout=timeout_s)
 

@@ -19,7 +19,7 @@ import pytest
 
 from tests.integration.fleet_procs import ENV, ROOT, Fleet, Observer, write_config
 from tugswarm.core.node import _due  # the core's own rate limiter: what the scheduler must satisfy
-from tugswarm.daemon import TickScheduler
+from tugswarm.shell import TickScheduler
 
 P = 0.1
 
