@@ -178,27 +178,30 @@ def _field(x: np.ndarray, y: np.ndarray, hull: Hull, params: FieldParams, pairs:
 def _terms(x: np.ndarray, y: np.ndarray, hull: Hull, params: FieldParams, i: np.ndarray,
            j: np.ndarray, dx: np.ndarray, dy: np.ndarray, dist: np.ndarray, work: Scratch
            ) -> tuple[np.ndarray, np.ndarray]:
-    n, m = len(x), len(i)
+    n, m, keep = len(x), len(i), work.keeps
     rho, ds, ds2, scale = params.robot_radius, params.ds, params.ds2, params.b_scale
 
     def robots(name: str, dtype: Any = np.float64) -> np.ndarray:
-        return work(name, n, dtype)
+        return work(name, n, dtype) if keep else np.empty(n, dtype)
 
     def pairs(name: str) -> np.ndarray:
-        return work(name, m)
+        return work(name, m) if keep else np.empty(m)
 
     def accumulate(k: np.ndarray, v: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """``out = sum of v over k``: np.bincount(k, v, n) without allocating, same bits."""
-        out.fill(0.0)
-        np.add.at(out, k, v)
-        return out
+        """Sums of ``v`` over ``k``: ``np.bincount(k, v, n)``, or the same bits in ``out`` without
+        allocating (``np.add.at`` from zero, in the same order; also for complex ``v``)."""
+        if keep or v.dtype.kind == "c" or not k.size:  # (bincount of nothing is an int array)
+            out.fill(0.0)
+            np.add.at(out, k, v)
+            return out
+        return np.bincount(k, v, n)  # less call overhead on small swarms
 
     def signed(k: np.ndarray, l: np.ndarray, v: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """``out = bincount(k, v) - bincount(l, v)``: s_ji = -s_ij. Complex ``v`` carries x and y
-        in one pass (complex + and - are the two float ones, so the bits are the same)."""
-        accumulate(k, v, out)
-        out -= accumulate(l, v, robots("acc." + out.dtype.name, out.dtype))
-        return out
+        """``bincount(k, v) - bincount(l, v)``: s_ji = -s_ij. Complex ``v`` carries x and y in
+        one pass (complex + and - are the two float ones, so the bits are the same)."""
+        acc = accumulate(k, v, out)
+        acc -= accumulate(l, v, robots("acc." + out.dtype.name, out.dtype))
+        return acc
 
     # Workspace wall (obstacle 0): only robots within ds of it see it.
     rn, t = robots("rn"), robots("t")
@@ -220,7 +223,7 @@ def _terms(x: np.ndarray, y: np.ndarray, hull: Hull, params: FieldParams, i: np.
 
     # The robot's own goal terms: d^2(r, O) (as a clearance) and g, from one projection.
     qx, qy, on_edge, index, tx, ty, sd = hull._project_arrays(
-        x, y, lambda name, dtype: work(name, n, dtype))
+        x, y, (lambda name, dtype: work(name, n, dtype)) if keep else None)
     e, gamma, gx, gy = robots("e"), robots("gamma"), robots("gx"), robots("gy")
     np.subtract(sd, rho, out=e)
     np.multiply(e, e, out=gamma)
@@ -275,8 +278,7 @@ def _terms(x: np.ndarray, y: np.ndarray, hull: Hull, params: FieldParams, i: np.
         tc = params.dmin - d[near]
         c = params.nu * (tc * tc * tc)
         dc = -3.0 * params.nu * (tc * tc)
-        acc2 = robots("acc2")
-        accumulate(ic, c, acc2)
+        acc2 = accumulate(ic, c, robots("acc2"))
         acc2 += accumulate(jc, c, robots("acc"))
         gamma += acc2
         vc = np.empty(near.size, dtype=np.complex128)

@@ -77,6 +77,10 @@ class Scratch:
     def __init__(self, keep: bool = False) -> None:
         self._arrays: dict[str, np.ndarray] | None = {} if keep else None
 
+    @property
+    def keeps(self) -> bool:
+        return self._arrays is not None
+
     def __call__(self, name: str, size: int, dtype: Any = np.float64) -> np.ndarray:
         if self._arrays is None:
             return np.empty(size, dtype)
@@ -95,12 +99,14 @@ def pairs_in_range(
     ``dx, dy = r_i - r_j`` and ``dist``; order kept. With ``work`` the results are its arrays."""
     m = len(i)
     w = Scratch() if work is None else work
+    # .take(out=..., mode="clip") everywhere: the indices are valid, and numpy buffers ``out`` in
+    # the default mode ("raise"), ~10 us per call on small arrays
     dx, dy, dist = w("cand.dx", m), w("cand.dy", m), w("cand.dist", m)
-    np.take(x, i, out=dx)
-    np.take(x, j, out=dist)
+    x.take(i, out=dx, mode="clip")
+    x.take(j, out=dist, mode="clip")
     dx -= dist
-    np.take(y, i, out=dy)
-    np.take(y, j, out=dist)
+    y.take(i, out=dy, mode="clip")
+    y.take(j, out=dist, mode="clip")
     dy -= dist
     np.multiply(dx, dx, out=dist)
     tmp = w("cand.tmp", m)
@@ -117,7 +123,7 @@ def pairs_in_range(
     out = (w("pair.i", mk, np.int64), w("pair.j", mk, np.int64), w("pair.dx", mk),
            w("pair.dy", mk), w("pair.dist", mk))
     for src, dst in zip((i, j, dx, dy, dist), out):
-        np.take(src, k, out=dst)
+        src.take(k, out=dst, mode="clip")
     return out
 
 
@@ -215,11 +221,11 @@ def _grid_candidates(
     lo = np.empty(3 * n, dtype=np.intp)
     hi = np.empty(3 * n, dtype=np.intp)
     lo[:n] = np.arange(1, n + 1)
-    np.take(edge, sid + 3, out=hi[:n])
+    edge.take(sid + 3, out=hi[:n], mode="clip")
     for r in (1, 2):
         sid += w_i
-        np.take(edge, sid - 2, out=lo[r * n:(r + 1) * n])
-        np.take(edge, sid + 3, out=hi[r * n:(r + 1) * n])
+        edge.take(sid - 2, out=lo[r * n:(r + 1) * n], mode="clip")
+        edge.take(sid + 3, out=hi[r * n:(r + 1) * n], mode="clip")
     xs = x[order]
     ys = y[order]
     cut2 = cut * cut

@@ -315,7 +315,7 @@ class Hull:
             np.multiply(rx, ex, out=s)
             np.multiply(ry, ey, out=tmp)
             s += tmp
-            np.clip(s, 0.0, length, out=s)
+            np.minimum(np.maximum(s, 0.0, out=s), length, out=s)  # (np.clip: 2x the overhead)
             np.multiply(s, ex, out=tmp)  # foot: dx = rx - sc ex, dy = ry - sc ey
             rx -= tmp
             np.multiply(s, ey, out=tmp)
@@ -330,18 +330,18 @@ class Hull:
                 np.minimum(best, rx, out=best)
         vx, vy, tx_all, ty_all, lengths = self._columns
         tx, ty = buf("tx"), buf("ty")
-        np.take(tx_all, idx, out=tx)
-        np.take(ty_all, idx, out=ty)
-        np.take(vx, idx, out=rx)
+        tx_all.take(idx, out=tx, mode="clip")
+        ty_all.take(idx, out=ty, mode="clip")
+        vx.take(idx, out=rx, mode="clip")
         np.subtract(x, rx, out=s)  # the winner's s, recomputed with the loop's arithmetic
         s *= tx
-        np.take(vy, idx, out=ry)
+        vy.take(idx, out=ry, mode="clip")
         np.subtract(y, ry, out=tmp)
         tmp *= ty
         s += tmp
         lo, hi, on_edge = buf("lo", np.bool_), buf("hi", np.bool_), buf("on_edge", np.bool_)
         np.less_equal(s, 0.0, out=lo)
-        np.take(lengths, idx, out=tmp)
+        lengths.take(idx, out=tmp, mode="clip")
         np.greater_equal(s, tmp, out=hi)
         np.logical_not(np.logical_or(lo, hi, out=on_edge), out=on_edge)
         # rbar: a + s t on the edge, exactly a at lo, exactly the next vertex at hi (its s = 0)
@@ -349,10 +349,10 @@ class Hull:
         np.add(idx, hi, out=index)
         s *= on_edge
         qx, qy = buf("qx"), buf("qy")
-        np.take(vx, index, out=qx)
+        vx.take(index, out=qx, mode="clip")
         np.multiply(s, tx, out=tmp)
         qx += tmp
-        np.take(vy, index, out=qy)
+        vy.take(index, out=qy, mode="clip")
         np.multiply(s, ty, out=tmp)
         qy += tmp
         np.equal(index, len(self._edges), out=lo)
