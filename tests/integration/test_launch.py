@@ -113,13 +113,15 @@ def _wait_for(tmp_path: Path, proc: subprocess.Popen[bytes], pattern: str, timeo
 
 
 def test_a_three_tug_launch_reaches_grasp_and_leaves_nothing_behind(tmp_path: Path) -> None:
-    proc, cfg = _launch(tmp_path, "--timeout", "150")
+    # the demo's time to grasp varies with the seed and the input timing (30 to 120 s of sim time in
+    # lock-step over seeds 1-4), hence the config's own 240 s: 2 minutes of wall time at --speed 2
+    proc, cfg = _launch(tmp_path, "--timeout", "240")
     try:
-        rc = proc.wait(240)
+        rc = proc.wait(330)
     except subprocess.TimeoutExpired:
         proc.send_signal(signal.SIGINT)
         proc.wait(60)
-        pytest.fail(f"no end within 240 s:\n{_log(tmp_path)[-4000:]}")
+        pytest.fail(f"no end within 330 s:\n{_log(tmp_path)[-4000:]}")
     log = _log(tmp_path)
     assert rc == 0, log[-4000:]
     run = _run_dir(tmp_path)
