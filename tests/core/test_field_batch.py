@@ -1,7 +1,7 @@
 """The batch field's neighbour search and its Verlet-list evaluator (core/field_pairs.py, field_batch.py).
 
 The search must return exactly the pairs a brute-force loop over all pairs finds with the same
-arithmetic (grid path, all-pairs path for small N, KD-tree fallback for sparse swarms), and
+arithmetic (grid path, KD-tree for small N and as the fallback for sparse swarms), and
 :class:`BatchField` must equal :func:`potential_batch` bit for bit at every step of a simulation.
 Agreement of the batch with the one-robot field is tested in test_field_potential.py.
 """
@@ -69,9 +69,11 @@ def _layout(kind: str, n: int, rng: np.random.Generator, ds: float) -> np.ndarra
 
 
 @pytest.mark.parametrize("kind", ["uniform", "clump", "grid", "line", "far", "isolated", "sparse"])
-@pytest.mark.parametrize("n", [0, 1, 2, 64, 65, 300])
+@pytest.mark.parametrize("n", [0, 1, 2, 64, 599, 600, 1500])
 def test_search_finds_exactly_the_brute_force_pairs(kind: str, n: int) -> None:
     rng = np.random.default_rng(n * 7 + len(kind))
+    if kind == "clump":
+        n = min(n, 700)  # every pair is in range: keep the output (and the brute force) small
     for params in (_params(), _params(rho=0.1, ds=0.6)):
         pos = _layout(kind, n, rng, params.neighbour_range)
         _assert_same_pairs(neighbour_pairs(pos, params), _brute_pairs(pos, params))
@@ -92,9 +94,9 @@ def test_pairs_on_the_cut_off_follow_the_one_robot_arithmetic() -> None:
     _assert_same_pairs(neighbour_pairs(pos, params), _brute_pairs(pos, params))
 
 
-@given(seed=st.integers(0, 2**32 - 1), n=st.integers(60, 400),
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(400, 1200),
        scale=st.sampled_from([0.2, 1.0, 5.0, 300.0]))
-@settings(derandomize=True, max_examples=60, deadline=None)
+@settings(derandomize=True, max_examples=25, deadline=None)
 def test_search_property(seed: int, n: int, scale: float) -> None:
     rng = np.random.default_rng(seed)
     params = _params(rho=float(rng.choice([0.0, 0.1])), ds=float(rng.uniform(0.3, 2.0)))
@@ -120,7 +122,7 @@ def test_grid_and_tree_find_the_same_candidates() -> None:
 
 
 def test_batch_agrees_with_one_robot_on_a_large_swarm() -> None:
-    """The grid path (N well above the all-pairs threshold), checked on a sample of robots."""
+    """The grid path (N well above the KD-tree threshold), checked on a sample of robots."""
     rng = np.random.default_rng(21)
     params = _params(rho=0.05, radius=40.0)
     pos = _layout("uniform", 5000, rng, params.neighbour_range)
@@ -216,7 +218,8 @@ def test_projection_into_kept_scratch_equals_the_allocating_one() -> None:
             assert g.dtype == w.dtype and g.tobytes() == w.tobytes()
 
 
-def test_verlet_field_with_groups_equals_each_trial_alone() -> None:
+@pytest.mark.parametrize(("trials", "n"), [(5, 60), (8, 100)])  # KD-tree, grid
+def test_verlet_field_with_groups_equals_each_trial_alone(trials: int, n: int) -> None:
     """Independent trials flattened into one array, labels interleaved and not 0..G-1: each
     trial's rows equal potential_batch of that trial alone, bit for bit, step after step (and
     laws.grouped_potential, which composes the same terms, to 1e-12)."""
@@ -224,9 +227,9 @@ def test_verlet_field_with_groups_equals_each_trial_alone() -> None:
 
     rng = np.random.default_rng(17)
     params = FieldParams(1.0, 0.25, 10.0, 2.0, 2.0, 8.0, robot_radius=0.05)
-    trials, n = 5, 60
     pos = rng.uniform(-4.0, 4.0, size=(trials * n, 2))  # every trial in the same region
-    labels = np.array([7, 3, 100, 0, 42])[rng.permutation(np.repeat(np.arange(trials), n))]
+    names = np.array([7, 3, 100, 0, 42, 5, 9, 11])[:trials]
+    labels = names[rng.permutation(np.repeat(np.arange(trials), n))]
     field = BatchField(HULL, params, skin_m=0.3)
     for _ in range(15):
         phi, grad = field(pos, labels)

@@ -13,8 +13,7 @@ the next two rows. The runs are walked one position per step, over all robots at
 over the runs still open), and the candidates are filtered on the squared distance: about 2
 candidates per pair on a uniform swarm, where the pairs themselves are ~3 per robot. A grid with
 far more cells than robots (a sparse swarm spread over a huge area) falls back to
-``scipy.spatial.cKDTree``; up to 64 robots every pair is a candidate (at most 2016: cheaper than
-any search, and a bounded cost).
+``scipy.spatial.cKDTree``, which is also faster for small swarms (below 600 robots).
 
 The result is put in canonical ``(i, j)`` order, so it does not depend on how it was found
 (grid, tree or all pairs; tested against each other and against brute force).
@@ -49,7 +48,9 @@ QUERY_SLACK = 1e-9
 # they are exact in float64 and the "at most two cells apart" argument holds to rounding.
 _CELLS_PER_ROBOT = 16
 _CELLS_FLOOR = 1 << 16
-_ALL_PAIRS_UP_TO = 64
+# Below this many robots the KD-tree is faster than the grid (fewer numpy calls; measured on the
+# benchmark's swarms: tree 0.06 ms vs grid 0.24 ms at N = 20, equal near N = 600).
+_TREE_BELOW = 600
 
 Pairs = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
@@ -114,10 +115,10 @@ def pairs_in_range(
     dist += tmp
     np.sqrt(dist, out=dist)
     np.subtract(dist, 2.0 * p.robot_radius, out=tmp)
+    if tmp.max(initial=-np.inf) < p.ds:  # all in range (a fresh search at the range itself)
+        return i, j, dx, dy, dist
     keep = w("cand.keep", m, np.bool_)
     np.less(tmp, p.ds, out=keep)
-    if np.all(keep):
-        return i, j, dx, dy, dist
     k = np.flatnonzero(keep)
     mk = len(k)
     out = (w("pair.i", mk, np.int64), w("pair.j", mk, np.int64), w("pair.dx", mk),
@@ -159,29 +160,26 @@ def candidate_pairs(
             band of columns; distances are always computed from ``x, y`` themselves.
     """
     n = len(x)
-    if n <= _ALL_PAIRS_UP_TO:  # already in canonical order
-        i, j = np.triu_indices(n, 1)
-        i, j = i.astype(np.int64), j.astype(np.int64)
-        if groups is not None:
-            same = np.flatnonzero(groups[i] == groups[j])
-            i, j = i[same], j[same]
-        return i, j
-    found = _grid_candidates(x, y, cut, groups)
+    if n < 2:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    found = None if n < _TREE_BELOW else _grid_candidates(x, y, cut, groups)
     if found is None:
         sx = x if groups is None else x + groups * (float(np.ptp(x)) + 4.0 * cut + 1.0)
         tree = cKDTree(np.column_stack((sx, y)), balanced_tree=False, compact_nodes=False)
-        raw = tree.query_pairs(cut, output_type="ndarray")
-        ia, ib = raw[:, 0].astype(np.int64), raw[:, 1].astype(np.int64)
+        raw = tree.query_pairs(cut, output_type="ndarray")  # rows (i, j) with i < j
         if groups is not None:
-            same = np.flatnonzero(groups[ia] == groups[ib])
-            ia, ib = ia[same], ib[same]
+            raw = raw[groups[raw[:, 0]] == groups[raw[:, 1]]]
+        key = raw[:, 0].astype(np.int64)
+        key <<= 32
+        key |= raw[:, 1]
     else:
         ia, ib = found
-    # canonical order: sort the keys (min << 32 | max)
-    key = np.minimum(ia, ib)
-    key <<= 32
-    np.maximum(ia, ib, out=ia)
-    key |= ia
+        key = np.minimum(ia, ib)
+        key <<= 32
+        np.maximum(ia, ib, out=ia)
+        key |= ia
+    # canonical order: sort the keys (i << 32 | j)
     key.sort()
     i = key >> 32
     key &= 0xFFFFFFFF
