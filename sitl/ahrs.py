@@ -8,7 +8,8 @@ latest compass yaw propagated with the gyro rate. No covariance is kept: EKF_STA
 SITL "perfect AHRS" flags, as ArduPilot's own SITL does.
 
 The output is ArduPilot's view (:class:`sitl.autopilot.NavState`: NED, compass yaw, clockwise turn
-rate); the ENU -> NED and yaw -> compass conversions are the ones in :mod:`tugswarm.core.frames`.
+rate); the ENU -> NED and yaw -> compass conversions are those of :mod:`tugswarm.core.frames`,
+written out inline because this runs 50 times a second per tug (tests/sitl/test_fast_paths.py checks them).
 
 Pure.
 """
@@ -16,19 +17,19 @@ Pure.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from sitl.autopilot import NavState
-from tugswarm.core.frames import enu_to_ned, wrap_pi, yaw_to_compass
 
 __all__ = ["Ahrs", "GpsFix"]
 
 _HORIZON_S = 1.0  # a fix older than this is no longer good enough to navigate on (no fix)
+_TWO_PI = 2.0 * math.pi  # as in tugswarm.core.frames
+_HALF_PI = math.pi / 2.0
 
 
-@dataclass(frozen=True, slots=True)
-class GpsFix:
-    """The latest raw GPS fix, kept for GPS_RAW_INT (NED, SI)."""
+class GpsFix(NamedTuple):
+    """The latest raw GPS fix, kept for GPS_RAW_INT (NED, SI). A NamedTuple: one is built per fix."""
 
     t_s: float
     north_m: float
@@ -54,10 +55,9 @@ class Ahrs:
 
     def update_gps(self, t_s: float, x_m: float, y_m: float, vx_mps: float, vy_mps: float, h_acc_m: float) -> None:
         """A GPS fix measured at ``t_s`` (world ENU position and velocity)."""
-        # plain floats: numpy scalars would make every later control step several times slower
-        north, east = enu_to_ned(float(x_m), float(y_m))
-        vel_n, vel_e = enu_to_ned(float(vx_mps), float(vy_mps))
-        self.gps = GpsFix(float(t_s), north, east, vel_n, vel_e, float(h_acc_m))
+        # plain floats: numpy scalars would make every later control step several times slower.
+        # enu_to_ned (east, north) -> (north, east), written out: this runs for every fix of every tug
+        self.gps = GpsFix(float(t_s), float(y_m), float(x_m), float(vy_mps), float(vx_mps), float(h_acc_m))
         self._gps_yaw_enu = self._yaw_at(t_s)
         self._cache_t = math.nan
 
@@ -92,14 +92,13 @@ class Ahrs:
         vel_n = c * gps.vel_n_mps + s * gps.vel_e_mps
         vel_e = -s * gps.vel_n_mps + c * gps.vel_e_mps
         age = t - gps.t_s
-        nav = NavState(
-            north_m=gps.north_m + vel_n * age,
-            east_m=gps.east_m + vel_e * age,
-            vel_n_mps=vel_n,
-            vel_e_mps=vel_e,
-            yaw_rad=wrap_pi(yaw_to_compass(wrap_pi(yaw_enu))),
-            yaw_rate_rad_s=-self._rate_enu,
-            fix=age <= _HORIZON_S,
-        )
+        # wrap_pi(yaw_to_compass(wrap_pi(yaw_enu))) of tugswarm.core.frames, written out (same arithmetic):
+        # this runs 50 times a second per tug, and the three calls cost more than the expression
+        yaw = (yaw_enu + math.pi) % _TWO_PI - math.pi
+        yaw = (_HALF_PI - yaw) % _TWO_PI
+        yaw = (0.0 if yaw == _TWO_PI else yaw) + math.pi
+        # positional: a NamedTuple built from keywords costs more
+        nav = NavState(gps.north_m + vel_n * age, gps.east_m + vel_e * age, vel_n, vel_e,
+                       yaw % _TWO_PI - math.pi, -self._rate_enu, age <= _HORIZON_S)
         self._cache_t, self._cache = t, nav
         return nav

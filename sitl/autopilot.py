@@ -77,6 +77,11 @@ _AUTOPILOT = frozenset({Mode.AUTO, Mode.GUIDED, Mode.RTL, Mode.SMART_RTL, Mode.L
 _NOT_ARMABLE = frozenset({Mode.RTL, Mode.SMART_RTL, Mode.INITIALISING})
 _NEEDS_POSITION = _AUTOPILOT
 _NEEDS_VELOCITY = frozenset({Mode.ACRO, Mode.STEERING})
+# Enum member lookups (Mode.HOLD) cost a descriptor call each; the 50 Hz loop compares against these
+_INITIALISING, _LOITER = Mode.INITIALISING, Mode.LOITER
+_HOLD_OR_MANUAL = frozenset({Mode.HOLD, Mode.MANUAL})
+_ACRO_OR_STEERING = frozenset({Mode.ACRO, Mode.STEERING})
+_GUIDED_OR_RTL = frozenset({Mode.GUIDED, Mode.RTL})
 
 
 class NavState(NamedTuple):
@@ -319,20 +324,22 @@ class Autopilot:
         self.t = t
         if self.t_boot is None:
             self.t_boot = t
-        if self.mode == Mode.INITIALISING and t - self.t_boot >= self.boot_s:
+        if self.mode == _INITIALISING and t - self.t_boot >= self.boot_s:
             if self.tracker or not self.set_mode(self.p.initial_mode):  # unusable INITIAL_MODE: HOLD
                 self.set_mode(Mode.HOLD)
         self._update_origin_and_home(t)
         p = self.params.autopilot_params()
         nav = self.nav
-        if nav is None or self.mode == Mode.INITIALISING:
+        if nav is None or self.mode == _INITIALISING:
             return self.motors.output(p, False, dt)
         self._update_mode(p, nav, t, dt)
         return self.motors.output(p, self.armed, dt)
 
     def _update_origin_and_home(self, t: float) -> None:
         nav = self.nav
-        if nav is None or not nav.fix or self.mode == Mode.INITIALISING:
+        if nav is None or not nav.fix or self.mode == _INITIALISING:
+            return
+        if self.armed and self.ekf_origin_ne is not None:  # the usual case: nothing to update
             return
         here = (nav.north_m, nav.east_m)
         if self.ekf_origin_ne is None:
@@ -351,27 +358,27 @@ class Autopilot:
     def _update_mode(self, p: AutopilotParams, nav: NavState, t: float, dt: float) -> None:
         motors = self.motors
         mode = self.mode
-        if mode in (Mode.HOLD, Mode.MANUAL):
+        if mode in _GUIDED_OR_RTL:
+            self.guided.update(self, p, nav, t, dt)
+        elif mode in _HOLD_OR_MANUAL:
             # HOLD: "stop motors and center steering"; MANUAL with centred sticks outputs the same.
             motors.set_throttle(p, self.armed, 0.0)
             motors.set_steering(0.0)
-        elif mode in (Mode.ACRO, Mode.STEERING):
+        elif mode in _ACRO_OR_STEERING:
             self._stop_vehicle(p, nav, t, dt)
-        elif mode == Mode.LOITER:
+        elif mode == _LOITER:
             self.loiter.update(self, p, nav, t, dt)
-        elif mode in (Mode.GUIDED, Mode.RTL):
-            self.guided.update(self, p, nav, t, dt)
 
     # Helpers the navigation code calls (Mode::calc_steering_to_heading, calc_throttle, stop_vehicle).
     def calc_steering_to_heading(self, p: AutopilotParams, nav: NavState, t: float, dt: float, heading: float) -> None:
         out = self.attitude.steering_out_heading(p, t, dt, heading, nav.yaw_rad, nav.yaw_rate_rad_s, nav.vel_n_mps,
                                                  nav.vel_e_mps, self.motors.limits)
-        self.motors.set_steering(max(-4500.0, min(4500.0, out * 4500.0)))
+        self.motors.set_steering(_steering_cd(out))
 
     def calc_steering_from_turn_rate(self, p: AutopilotParams, nav: NavState, t: float, dt: float, rate: float) -> None:
         out = self.attitude.steering_out_rate(p, t, dt, rate, nav.yaw_rad, nav.yaw_rate_rad_s, nav.vel_n_mps,
                                               nav.vel_e_mps, self.motors.limits)
-        self.motors.set_steering(max(-4500.0, min(4500.0, out * 4500.0)))
+        self.motors.set_steering(_steering_cd(out))
 
     def calc_throttle(self, p: AutopilotParams, nav: NavState, t: float, dt: float, target_speed: float) -> None:
         att = self.attitude
@@ -391,3 +398,10 @@ class Autopilot:
         self.motors.set_steering(0.0)
 
     stop_vehicle = _stop_vehicle
+
+
+def _steering_cd(out: float) -> float:
+    """``max(-4500, min(4500, out * 4500))`` without the builtin calls (same result, NaN included)."""
+    cd = out * 4500.0
+    cd = cd if cd < 4500.0 else 4500.0
+    return cd if cd > -4500.0 else -4500.0

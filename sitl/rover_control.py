@@ -46,11 +46,16 @@ _TIMEOUT_S = 0.2  # AR_ATTCONTROL_TIMEOUT_MS
 _STEER_SPEED_MIN_MPS = 1.0  # AR_ATTCONTROL_STEER_SPEED_MIN
 _STOPPED_HOLD_S = 0.3  # "if we were stopped in the last 300ms, assume we are still stopped"
 _ONE_DEG = math.pi / 180.0
+_TWO_PI = 2.0 * math.pi
+
+# This loop runs 50 times a second per tug, so the hot methods below inline their small helpers
+# (constrain, _alpha, forward_speed, speed_control_active) with the same arithmetic: a Python call costs
+# more than the expression it wraps.
 
 
 def wrap_pi(angle: float) -> float:
     """Wrap to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+    return (angle + math.pi) % _TWO_PI - math.pi
 
 
 def constrain(value: float, lo: float, hi: float) -> float:
@@ -91,8 +96,13 @@ class Pid:
             self.derivative = 0.0
         else:
             error_last = self.error
-            self.target = target if flt_t <= 0.0 else self.target + _alpha(dt, flt_t) * (target - self.target)
-            self.error += _alpha(dt, flt_e) * ((self.target - measurement) - self.error)
+            # _alpha(dt, hz) inlined: 1 when unfiltered, else dt / (dt + 1 / (2 pi hz))
+            if flt_t <= 0.0:
+                self.target = target
+            else:
+                self.target += (dt / (dt + 1.0 / (_TWO_PI * flt_t)) if dt > 0.0 else 1.0) * (target - self.target)
+            alpha_e = dt / (dt + 1.0 / (_TWO_PI * flt_e)) if flt_e > 0.0 and dt > 0.0 else 1.0
+            self.error += alpha_e * ((self.target - measurement) - self.error)
             if dt > 0.0 and kd != 0.0:  # the derivative only matters with a D gain (Rover's default is 0)
                 self.derivative += _alpha(dt, flt_d) * ((self.error - error_last) / dt - self.derivative)
         if ki != 0.0 and dt > 0.0:
@@ -115,6 +125,10 @@ class MotorLimits(NamedTuple):
     steer_right: bool = False
     throttle_lower: bool = False
     throttle_upper: bool = False
+
+
+_NO_LIMITS = MotorLimits()
+_ALL_LIMITS = MotorLimits(True, True, True, True)  # disarmed: every limit set
 
 
 class AttitudeControl:
@@ -159,7 +173,12 @@ class AttitudeControl:
 
     def steering_out_heading(self, p: AutopilotParams, t: float, dt: float, heading: float, yaw: float,
                              yaw_rate: float, vel_n: float, vel_e: float, limits: MotorLimits) -> float:
-        rate = self.turn_rate_from_heading(p, heading, yaw)
+        # turn_rate_from_heading(p, heading, yaw) inlined (rate_max = 0)
+        yaw_error = (heading - yaw + math.pi) % _TWO_PI - math.pi
+        rate = p.str_ang_p * yaw_error
+        if p.str_acc_max_rad_s2 > 0.0:
+            stop_limit = math.sqrt(2.0 * abs(yaw_error) * p.str_acc_max_rad_s2)
+            rate = -stop_limit if rate < -stop_limit else stop_limit if rate > stop_limit else rate
         return self.steering_out_rate(p, t, dt, rate, yaw, yaw_rate, vel_n, vel_e, limits)
 
     def steering_out_rate(self, p: AutopilotParams, t: float, dt: float, desired_rate: float, yaw: float,
@@ -193,7 +212,8 @@ class AttitudeControl:
         return self._speed_last_t is not None and t - self._speed_last_t <= _TIMEOUT_S
 
     def desired_speed_accel_limited(self, p: AutopilotParams, t: float, desired_speed: float, dt: float) -> float:
-        if not self.speed_control_active(t) or p.accel_max_mps2 <= 0.0:
+        last = self._speed_last_t  # speed_control_active(t), inlined
+        if last is None or t - last > _TIMEOUT_S or p.accel_max_mps2 <= 0.0:
             return desired_speed
         dt = 0.0 if dt < 0.0 else 1.0 if dt > 1.0 else dt
         prev = self.desired_speed
@@ -207,9 +227,10 @@ class AttitudeControl:
     def throttle_out_speed(self, p: AutopilotParams, t: float, dt: float, desired_speed: float, yaw: float,
                            vel_n: float, vel_e: float, limits: MotorLimits) -> float:
         """Throttle in about [-1, 1] for a desired forward speed [m/s] (negative = astern)."""
-        dt = constrain(dt, 0.0, 1.0)
-        speed = self.forward_speed(yaw, vel_n, vel_e)
-        if not self.speed_control_active(t):
+        dt = 0.0 if dt < 0.0 else 1.0 if dt > 1.0 else dt
+        speed = vel_n * math.cos(yaw) + vel_e * math.sin(yaw)  # forward_speed
+        last = self._speed_last_t
+        if last is None or t - last > _TIMEOUT_S:  # not speed_control_active(t)
             self.speed_pid.reset_filter()
             self.speed_pid.reset_i()
             self.desired_speed = speed
@@ -281,7 +302,7 @@ class Motors:
         if not armed:
             return
         cap = p.thr_max * 100.0
-        self.throttle_pct = constrain(throttle_pct, -cap, cap)
+        self.throttle_pct = -cap if throttle_pct < -cap else cap if throttle_pct > cap else throttle_pct
 
     def set_steering(self, steering_cd: float) -> None:
         self.steering_cd = steering_cd
@@ -308,7 +329,7 @@ class Motors:
         thr_lower |= not armed or throttle <= -cap
         thr_upper |= not armed or throttle >= cap
         if not armed:
-            self.limits = MotorLimits(steer_left, steer_right, thr_lower, thr_upper)
+            self.limits = _ALL_LIMITS
             self.left = self.right = 0.0
             return 0.0, 0.0
         steer = (-4500.0 if steering < -4500.0 else 4500.0 if steering > 4500.0 else steering) / 4500.0
@@ -348,9 +369,14 @@ class Motors:
             right *= asym
         if left < 0.0:
             left *= asym
-        self.left = self._scaled(p, left)
-        self.right = self._scaled(p, right)
-        self.limits = MotorLimits(steer_left, steer_right, thr_lower, thr_upper)
+        if p.thr_min <= 0.0 and p.thst_expo == 0.0:  # _scaled() with Rover's defaults, inlined
+            self.left = 0.0 if left == 0.0 else -1.0 if left < -1.0 else 1.0 if left > 1.0 else left
+            self.right = 0.0 if right == 0.0 else -1.0 if right < -1.0 else 1.0 if right > 1.0 else right
+        else:
+            self.left = self._scaled(p, left)
+            self.right = self._scaled(p, right)
+        self.limits = (MotorLimits(steer_left, steer_right, thr_lower, thr_upper)
+                       if steer_left or steer_right or thr_lower or thr_upper else _NO_LIMITS)
         return self.left, self.right
 
     @staticmethod

@@ -22,9 +22,12 @@ centimetre scale; a plain u-blox fix (1-2 m) would make capture on a 2 m barge i
 
 from __future__ import annotations
 
+import heapq
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 
@@ -34,6 +37,7 @@ BARGE = -1
 """``source`` of readings from the barge's own pose tracker."""
 
 _EPS_T = 1e-9  # time comparisons on the physics grid
+_TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,9 +81,12 @@ class CompassParams:
             raise ValueError(f"latency_s: must be <= 2 s, got {self.latency_s}")
 
 
-@dataclass(frozen=True, slots=True)
-class GpsReading:
-    """One GPS fix of one body (world ENU)."""
+class GpsReading(NamedTuple):
+    """One GPS fix of one body (world ENU).
+
+    An immutable NamedTuple rather than a frozen dataclass (like :class:`sitl.autopilot.NavState`): a
+    fleet makes hundreds per second and a frozen dataclass costs three times more to construct.
+    """
 
     t_s: float
     """Measurement (validity) time [s of sim time]."""
@@ -95,9 +102,9 @@ class GpsReading:
     """The receiver's stated 1-sigma horizontal accuracy (the model's noise sigma)."""
 
 
-@dataclass(frozen=True, slots=True)
-class CompassReading:
-    """One heading measurement of one body: yaw CCW from east (-pi, pi] and gyro yaw rate."""
+class CompassReading(NamedTuple):
+    """One heading measurement of one body: yaw CCW from east (-pi, pi] and gyro yaw rate (a NamedTuple,
+    as :class:`GpsReading`)."""
 
     t_s: float
     available_t_s: float
@@ -107,7 +114,9 @@ class CompassReading:
 
 
 class _Bank:
-    __slots__ = ("n", "period", "latency", "rng", "next_t", "queue", "sources", "_next_min")
+    # Scheduling is a heap of (next sample time, body): a physics step pops the k bodies due, in
+    # O(k log n), instead of scanning all n times with numpy (several calls of ~1 us each per step).
+    __slots__ = ("n", "period", "latency", "rng", "queue", "sources", "_next_min", "_heap")
 
     def __init__(self, rate_hz: float, latency_s: float, n: int, rng: np.random.Generator,
                  sources: np.ndarray | None) -> None:
@@ -115,8 +124,9 @@ class _Bank:
         self.period = 1.0 / rate_hz
         self.latency = latency_s
         self.rng = rng
-        self.next_t = rng.uniform(0.0, self.period, n)
-        self._next_min = float(self.next_t.min()) if n else math.inf
+        self._heap = [(t0, i) for i, t0 in enumerate(rng.uniform(0.0, self.period, n).tolist())]
+        heapq.heapify(self._heap)
+        self._next_min = self._heap[0][0] if n else math.inf
         self.queue: deque[GpsReading | CompassReading] = deque()
         self.sources = np.arange(n) if sources is None else np.asarray(sources)
 
@@ -124,15 +134,19 @@ class _Bank:
         """True when at least one body's sample is due at ``t`` (cheap: one float compare)."""
         return t + _EPS_T >= self._next_min
 
-    def _due(self, t: float) -> np.ndarray | None:
+    def _due(self, t: float) -> list[int] | None:
+        """Indices (ascending) of the bodies due at ``t``, their next sample times advanced."""
         if t + _EPS_T < self._next_min:  # the common case: nobody due this physics step
             return None
-        due = np.flatnonzero(self.next_t <= t + _EPS_T)
-        # stay on the grid; if the caller skipped time, jump ahead instead of bursting
-        nt = self.next_t[due] + self.period
-        self.next_t[due] = np.where(nt <= t, t + self.period, nt)
-        self._next_min = float(self.next_t.min())
-        return due
+        heap, period = self._heap, self.period
+        due = []
+        while heap and heap[0][0] <= t + _EPS_T:
+            due.append(heapq.heappop(heap))
+        for t_i, i in due:
+            nt = t_i + period  # stay on the grid; if the caller skipped time, jump ahead instead of bursting
+            heapq.heappush(heap, (t + period if nt <= t else nt, i))
+        self._next_min = heap[0][0]
+        return sorted(i for _, i in due)
 
     def pop_available(self, t: float) -> list[GpsReading | CompassReading]:
         """Remove and return every queued reading with ``available_t_s <= t``, oldest first."""
@@ -162,23 +176,31 @@ class GpsBank(_Bank):
         self.bias = np.zeros((n, 2))
         """(n, 2) current bias of each receiver [m] (ground truth for evaluation)."""
 
-    def sample(self, t: float, pos: np.ndarray, vel: np.ndarray) -> None:
-        """Take the fixes due at time ``t`` from true positions/velocities (n, 2) and queue them."""
+    def sample(self, t: float, pos: np.ndarray, vel: np.ndarray | Callable[[int], tuple[float, float]]) -> None:
+        """Take the fixes due at time ``t`` from true positions (n, 2) and velocities and queue them.
+
+        ``vel`` is an (n, 2) array, or a function of the body index returning its ``(vx, vy)``, so that a
+        caller can compute the velocities of just the few bodies sampled this step.
+        """
         due = self._due(t)
         if due is None:
             return
-        p, k = self.params, due.size
-        w = self.rng.standard_normal((3, k, 2))  # one draw: bias step, position noise, velocity noise
-        self.bias[due] += p.bias_walk_m_per_sqrt_s * math.sqrt(self.period) * w[0]
-        z = pos[due] + self.bias[due] + p.noise_sigma_m * w[1]
-        zv = vel[due] + p.velocity_sigma_mps * w[2]
+        p, k = self.params, len(due)
+        # one draw: bias step, position noise, velocity noise. A physics step has a few fixes due, so the
+        # arithmetic is done on Python floats (numpy calls would cost more than the math; same results)
+        wb, wp, wv = self.rng.standard_normal((3, k, 2)).tolist()
+        walk = p.bias_walk_m_per_sqrt_s * math.sqrt(self.period)
+        sigma, vsigma = p.noise_sigma_m, p.velocity_sigma_mps
         avail = t + self.latency
-        src = self.sources[due]
-        self.queue.extend(
-            GpsReading(t, avail, int(src[j]), float(z[j, 0]), float(z[j, 1]), float(zv[j, 0]), float(zv[j, 1]),
-                       p.noise_sigma_m)
-            for j in range(k)
-        )
+        bias, src, queue = self.bias, self.sources, self.queue
+        for j, i in enumerate(due):
+            bx = float(bias[i, 0]) + walk * wb[j][0]
+            by = float(bias[i, 1]) + walk * wb[j][1]
+            bias[i, 0], bias[i, 1] = bx, by
+            vx, vy = vel(i) if callable(vel) else (float(vel[i, 0]), float(vel[i, 1]))
+            queue.append(GpsReading(t, avail, int(src[i]), float(pos[i, 0]) + bx + sigma * wp[j][0],
+                                    float(pos[i, 1]) + by + sigma * wp[j][1], vx + vsigma * wv[j][0],
+                                    vy + vsigma * wv[j][1], sigma))
 
 
 class CompassBank(_Bank):
@@ -196,13 +218,12 @@ class CompassBank(_Bank):
         due = self._due(t)
         if due is None:
             return
-        p, k = self.params, due.size
-        w = self.rng.standard_normal((2, k))
-        z = yaw[due] + p.noise_sigma_rad * w[0]
-        z = np.pi - np.mod(np.pi - z, 2.0 * np.pi)  # wrap to (-pi, pi]
-        zr = yaw_rate[due] + p.gyro_sigma_rps * w[1]
+        p = self.params
+        w_yaw, w_rate = self.rng.standard_normal((2, len(due))).tolist()
+        sigma, gsigma = p.noise_sigma_rad, p.gyro_sigma_rps
         avail = t + self.latency
-        src = self.sources[due]
-        self.queue.extend(
-            CompassReading(t, avail, int(src[j]), float(z[j]), float(zr[j])) for j in range(k)
-        )
+        src, queue = self.sources, self.queue
+        for j, i in enumerate(due):  # Python floats, as in GpsBank.sample
+            z = float(yaw[i]) + sigma * w_yaw[j]
+            z = math.pi - (math.pi - z) % _TWO_PI  # wrap to (-pi, pi]
+            queue.append(CompassReading(t, avail, int(src[i]), z, float(yaw_rate[i]) + gsigma * w_rate[j]))

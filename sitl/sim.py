@@ -88,6 +88,7 @@ class Sim:
         self._loop_every = max(1, round(1.0 / (opts.loop_hz * world.dt)))
         self._cmd = np.zeros((self.n, 2))
         self._attached = np.zeros(self.n, dtype=bool)
+        self._attachment_changes = -1  # compare at the first step (tugs may start attached)
         self._feed_sensors()
 
     @classmethod
@@ -134,18 +135,19 @@ class Sim:
         t = world.t
         if world.step_count % self._loop_every == 0:
             dt_loop = self._loop_every * world.dt
-            cmd = self._cmd
-            for i, ap in enumerate(self.autopilots):
-                nav = self.ahrs[i].nav(t)
+            outs = []
+            for ahrs, ap in zip(self.ahrs, self.autopilots, strict=True):
+                nav = ahrs.nav(t)
                 if nav is not None:
                     ap.update_nav(nav)
-                out = ap.step(t, dt_loop)
-                if i < self.n:
-                    cmd[i, 0], cmd[i, 1] = out
+                outs.append(ap.step(t, dt_loop))
+            if self.n:
+                self._cmd[:] = outs[:self.n]  # one numpy call, not two element writes per tug
         world.step(self._cmd)
         self._feed_sensors()
-        attached = world.attached
-        if not np.array_equal(attached, self._attached):
+        if world.attachment_changes != self._attachment_changes:  # a capture or release this step
+            self._attachment_changes = world.attachment_changes
+            attached = world.attached
             for i in np.flatnonzero(attached != self._attached):
                 self.vehicles[i].set_attached(bool(attached[i]))
             self._attached = attached

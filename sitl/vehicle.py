@@ -30,6 +30,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from sitl import autopilot_guided as guided
 from sitl.ahrs import Ahrs
 from sitl.autopilot import Autopilot
+from sitl.mavfast import FastEncoder, Frame, pack_frame, parse_datagram
 from sitl.streams import StreamScheduler
 from sitl.telemetry import BUILDERS, Geo, TelemetryContext, banner_lines
 from sitl.vehicle_commands import handle_command
@@ -88,7 +89,8 @@ class Vehicle:
         self.client_timeout_s = client_timeout_s
         available = TRACKER_MESSAGES if self.tracker else frozenset(BUILDERS)
         self.streams = StreamScheduler(ap.params, available)
-        self.ctx = TelemetryContext(self.mav, ap, ahrs, geo, self.tracker, unix_epoch_s=unix_epoch_s)
+        # telemetry builders encode through the fast path (sitl.mavfast): same bytes, a third of the cost
+        self.ctx = TelemetryContext(FastEncoder(self.mav), ap, ahrs, geo, self.tracker, unix_epoch_s=unix_epoch_s)
         self.counters = VehicleCounters()
         self._clients: dict[Hashable, _Client] = {}
         self._out: list[tuple[bytes, int | None]] = []
@@ -122,8 +124,18 @@ class Vehicle:
             parser = mavlink2.MAVLink(None)
             parser.robust_parsing = True
             entry = self._clients[client] = _Client(parser)
+        parser = entry.parser
+        # whole valid frames (the usual datagram) are decoded by the fast path when pymavlink's parser holds
+        # no partial frame; anything else goes to pymavlink's parser, which then sees exactly these bytes
+        msgs = parse_datagram(data) if parser.buf_index == len(parser.buf) else None
+        if msgs is not None:
+            parser.total_bytes_received += len(data)
+            parser.total_packets_received += len(msgs)
+            for msg in msgs:
+                self._dispatch(msg, entry, t)
+            return
         try:
-            msgs = entry.parser.parse_buffer(data) or []
+            msgs = parser.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - remote garbage must never stop the simulator
             self.counters.rx_malformed += 1
             entry.parser = mavlink2.MAVLink(None)
@@ -270,7 +282,7 @@ class Vehicle:
     def send_now(self, name: str, msg: mavlink2.MAVLink_message) -> None:
         """Pack ``msg`` into the outbox (sent at the next :meth:`poll`)."""
         del name
-        target = getattr(msg, "target_system", 0) or None
+        target = None if type(msg) is Frame else getattr(msg, "target_system", 0) or None
         self._out.append((self._pack(msg), target))
 
     def queue_once(self, name: str) -> None:
@@ -288,9 +300,15 @@ class Vehicle:
             if not self.tracker:
                 self.queue_once("NAMED_VALUE_INT")
 
-    def _pack(self, msg: mavlink2.MAVLink_message) -> bytes:
-        buf = msg.pack(self.mav)
-        self.mav.seq = (self.mav.seq + 1) % 256
+    def _pack(self, msg: mavlink2.MAVLink_message | Frame) -> bytes:
+        mav = self.mav
+        if type(msg) is Frame and not mav.signing.sign_outgoing:
+            buf = pack_frame(msg, mav.seq, mav.srcSystem, mav.srcComponent)
+        else:
+            if type(msg) is Frame:
+                msg = msg.spec.cls(*msg.args)
+            buf = msg.pack(mav)
+        mav.seq = (mav.seq + 1) % 256
         self.counters.tx_packets += 1
         self.counters.tx_bytes += len(buf)
         return bytes(buf)

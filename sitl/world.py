@@ -23,6 +23,7 @@ Stable API (consumed by the autopilot emulation and the SITL server)::
                                       #   velocity_world_mps (N,2), attached (N,), thrust_n (N,2)
     world.barge_state()               # BargeState: position_m (2,), yaw_rad, body_velocity (3,), velocity_world_mps (2,)
     world.attached                    # (N,) bool
+    world.attachment_changes          # int, +1 at every capture or release
     world.attach_points               # (N, 2) bow contact point in the barge frame, NaN when free
     world.attach_poses                # (N, 3) [x, y, yaw] of the tug in the barge frame, NaN when free
     world.sensor_readings()           # tug GpsReading / CompassReading that became available since the last call
@@ -57,16 +58,22 @@ import numpy as np
 from sitl import contact as ct
 from sitl.barge import BargeParams, BargeState, Composite
 from sitl.contact import ContactParams, Incident
-from sitl.dynamics import (
-    TugModelParams, TugState, mass_matrices, propeller_wrench, rk4_tugs, semi_implicit_tugs, thruster_update,
-    tug_outline,
-)
+from sitl.dynamics import TugModelParams, TugState, mass_matrices, rk4_tugs, semi_implicit_tugs, tug_outline
 from sitl.environment import Environment, EnvironmentParams, vessel_wind
 from sitl.sensors import BARGE, CompassBank, CompassParams, GpsBank, GpsParams
+from sitl.tug_rk4 import TugRk4
 
 __all__ = ["WorldSpec", "World", "TugState", "BargeState", "TruthRecord"]
 
-_INTEGRATORS = {"rk4": rk4_tugs, "semi_implicit": semi_implicit_tugs}
+_INTEGRATORS = {"rk4": rk4_tugs, "semi_implicit": semi_implicit_tugs}  # rk4 runs as sitl.tug_rk4.TugRk4
+
+
+def _tug_reading_order(r: Any) -> tuple[float, float, int]:
+    return r.available_t_s, r.t_s, r.source
+
+
+def _barge_reading_order(r: Any) -> tuple[float, float]:
+    return r.available_t_s, r.t_s
 
 
 def _wrap(a: np.ndarray | float) -> np.ndarray | float:
@@ -145,10 +152,11 @@ class World:
     def __init__(self, spec: WorldSpec) -> None:
         self.spec = spec
         self.dt = 1.0 / spec.physics_hz
-        self._integrate = _INTEGRATORS[spec.integrator]
         self.step_count = 0
         p = spec.tug
         n = len(spec.tug_start_poses)
+        # RK4 is dynamics.rk4_tugs computed with fewer numpy calls (sitl.tug_rk4)
+        self._rk4 = TugRk4(p, n) if spec.integrator == "rk4" else None
         self.n_tugs = n
         self._tp = p
         self._outline = tug_outline(p)
@@ -160,18 +168,22 @@ class World:
         self._s = np.zeros((6, n))
         self._s[:3] = poses.T
         self._prop = np.zeros((n, 2))
+        self._alpha = 1.0 - math.exp(-self.dt / p.thruster_time_constant_s)  # thruster_update's lag factor
         self._cmd = np.zeros((n, 2))
         self._b = np.zeros(6)
         self._b[:3] = spec.barge_start_pose
         self._hull = spec.barge.hull
         self._comp = Composite(spec.barge, p)
         self._att = np.zeros(n, dtype=bool)
+        self.attachment_changes = 0
+        """Count of captures and releases so far (a cheap "did :attr:`attached` change?" test)."""
         self._att_idx = np.zeros(0, dtype=np.intp)
         self._att_pose = np.full((n, 3), np.nan)
         self._att_point = np.full((n, 2), np.nan)
         self._armed = np.ones(n, dtype=bool)
         self._rearm_t = np.full(n, np.inf)  # time re-arm after an impact; inf = only by distance
         self._outside = np.zeros(n, dtype=bool)
+        self._any_outside = False
         self._pairs: set[tuple[int, int]] = set()
         self._pairlist = ct.PairList(2.0 * spec.contact.tug_collision_radius_m + spec.contact.contact_slop_m)
         self._incidents: list[Incident] = []
@@ -225,20 +237,28 @@ class World:
             c = np.asarray(motor_commands, dtype=float)
             if c.shape != (self.n_tugs, 2):
                 raise ValueError(f"motor_commands: must have shape ({self.n_tugs}, 2), got {c.shape}")
-            if not np.all(np.isfinite(c)):
+            if not np.isfinite(c).all():
                 raise ValueError("motor_commands: must be finite")
             self._cmd[:] = c
         p, dt, env = self._tp, self.dt, self._env
-        self._prop = thruster_update(self._prop, self._cmd, dt, p)
-        tau = np.empty((3, self.n_tugs))
-        tau[0], tau[2] = propeller_wrench(self._prop, p)
-        tau[1] = 0.0
+        # dynamics.thruster_update and propeller_wrench written out (same arithmetic): at small N their
+        # numpy calls, not the math, are the cost, and this needs fewer of them
+        prop = self._prop
+        prop += self._alpha * (np.minimum(np.maximum(self._cmd, -1.0), 1.0) - prop)
+        thrust = np.where(prop >= 0.0, p.thrust_forward_max_n, p.thrust_astern_max_n) * prop
+        tau = np.zeros((3, self.n_tugs))
+        np.add(thrust[:, 0], thrust[:, 1], out=tau[0])
+        np.subtract(thrust[:, 1], thrust[:, 0], out=tau[2])
+        tau[2] *= p.prop_lateral_offset_m
         windy = bool(env.wind_mps[0] or env.wind_mps[1])
         if windy:
             tau += vessel_wind(env.wind_mps, self._s[2], self._s[3], self._s[4], p)
         if self.n_tugs:
-            self._s = self._integrate(self._s, tau, env.current_mps, dt, p)
-        tau_b = self._comp.map_wrenches(tau[:, self._att_idx].T)
+            if self._rk4 is not None:
+                self._s = self._rk4.step(self._s, tau, env.current_mps, dt)
+            else:
+                self._s = semi_implicit_tugs(self._s, tau, env.current_mps, dt, p)
+        tau_b = self._comp.map_wrenches(tau[:, self._att_idx].T) if self._att_idx.size else np.zeros(3)
         if windy:
             tau_b += vessel_wind(env.wind_mps, self._b[2], self._b[3], self._b[4], self.spec.barge)
         self._b = self._comp.step(self._b, tau_b, env.current_mps, dt, self.spec.integrator)
@@ -296,14 +316,18 @@ class World:
 
     def sensor_readings(self) -> list:
         """Tug GPS and compass readings that became available since the last call (time order)."""
-        out = self._gps.pop_available(self.t) + self._cmp.pop_available(self.t)
-        out.sort(key=lambda r: (r.available_t_s, r.t_s, r.source))
+        t = self.t
+        out = self._gps.pop_available(t) + self._cmp.pop_available(t)
+        if len(out) > 1:
+            out.sort(key=_tug_reading_order)
         return out
 
     def barge_sensor_readings(self) -> list:
         """The barge tracker's GPS and compass readings that became available since the last call."""
-        out = self._bgps.pop_available(self.t) + self._bcmp.pop_available(self.t)
-        out.sort(key=lambda r: (r.available_t_s, r.t_s))
+        t = self.t
+        out = self._bgps.pop_available(t) + self._bcmp.pop_available(t)
+        if len(out) > 1:
+            out.sort(key=_barge_reading_order)
         return out
 
     def truth_record(self) -> TruthRecord:
@@ -315,6 +339,7 @@ class World:
 
     # ------------------------------------------------------------------ internals
     def _rebuild(self) -> None:
+        self.attachment_changes += 1
         self._att_idx = np.flatnonzero(self._att)
         self._comp.set_attached(self._att_pose[self._att_idx])
 
@@ -334,7 +359,12 @@ class World:
         t, s, b = self.t, self._s, self._b
         if self.n_tugs:
             if self._gps.due(t):
-                self._gps.sample(t, s[:2].T, self._v_world())
+                # world velocity of just the tugs sampled (R(psi) [u, v] in floats: _v_world's complex numpy
+                # product would cost ten calls for one or two fixes; it may differ from this in the last bit)
+                def vel(i: int, s: np.ndarray = s) -> tuple[float, float]:
+                    c, sn, u, v = math.cos(s[2, i]), math.sin(s[2, i]), float(s[3, i]), float(s[4, i])
+                    return c * u - sn * v, sn * u + c * v
+                self._gps.sample(t, s[:2].T, vel)
             if self._cmp.due(t):
                 self._cmp.sample(t, s[2], s[5])
         if self._bgps.due(t):
@@ -367,12 +397,15 @@ class World:
             b[3:] += dnu_b
             self._follow()
         dist = self._barge_contacts(cp, t)  # centre distances before the hull push-out: fine for the workspace
+        if not self._any_outside and dist.max() <= cp.workspace_radius_m:
+            return  # the usual case, in one numpy call: everybody inside, nobody was outside
         out = dist > cp.workspace_radius_m
         new = out & ~self._outside
         if new.any():
             for k in np.flatnonzero(new).tolist():
                 self._incidents.append(Incident(t, "workspace_exit", (k,), float(dist[k] - cp.workspace_radius_m)))
         self._outside = out
+        self._any_outside = bool(out.any())
 
     def _v_world(self) -> np.ndarray:
         s = self._s
@@ -386,6 +419,9 @@ class World:
         """Capture, impacts and push-out against the hull; returns the tugs' distances to the barge centre."""
         s, b, att, armed = self._s, self._b, self._att, self._armed
         dist = np.hypot(s[0] - b[0], s[1] - b[1])
+        if not self._att_idx.size and dist.min() >= self._broad:
+            armed.fill(True)  # what the general rule below does when every tug is free and far from the hull
+            return dist
         free_near = ~att & (dist < self._broad)
         if not armed.all():
             armed |= ~att & (~free_near | (t >= self._rearm_t))  # far from the hull, or waited long enough
