@@ -149,7 +149,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry (see the module doc)."""
-    from tugswarm.daemon import StopFlag
+    from tugswarm.shell import StopFlag
 
     args = _parser().parse_args(argv)
     out = sys.stdout

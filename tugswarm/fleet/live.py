@@ -83,7 +83,7 @@ class LiveLaunch:
     def _open_bus(self) -> None:
         from tugswarm import zenoh_plan
         from tugswarm.barge_bridge import barge_status_key
-        from tugswarm.daemon import open_bus
+        from tugswarm.shell import open_bus
         from tugswarm.transport.clock import MonotonicClock, SimClockFollower
 
         fleet = self.cfg.fleet.name

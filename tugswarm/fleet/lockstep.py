@@ -54,7 +54,7 @@ __all__ = ["LinkModel", "LockstepOptions", "Outcome", "Lockstep", "ISSUER"]
 
 def _scheduler(config: Any) -> Any:
     """The daemon's tick scheduler, built as `tugswarm.daemon.TugDaemon` builds it."""
-    from tugswarm.daemon import TickScheduler
+    from tugswarm.shell import TickScheduler
 
     period = 1.0 / config.rates.control_hz
     return TickScheduler(period, fallback_s=2.5 * period)
