@@ -216,7 +216,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"{n / wall:14.3g}{n / cpu:13.3g}{faults:10.0f}"
                   f"{builds if name == 'BatchField' else '':>7}")
         assert np.array_equal(ends["potential_batch"], ends["BatchField"])  # same trajectory
-        print(f"  {'':15s}BatchField speed-up (cpu): {stats['potential_batch'] / stats['BatchField']:.2f}x")
+        gain = stats["potential_batch"] / stats["BatchField"]
+        print(f"  {'':15s}BatchField speed-up (cpu): {gain:.2f}x")
     return 0
 
 

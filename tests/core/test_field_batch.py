@@ -1,4 +1,4 @@
-"""The batch field's neighbour search and its Verlet-list evaluator (core/field_pairs.py, field_batch.py).
+"""The batch field's neighbour search and Verlet evaluator (core/field_pairs.py, field_batch.py).
 
 The search must return exactly the pairs a brute-force loop over all pairs finds with the same
 arithmetic (grid path, KD-tree for small N and as the fallback for sparse swarms), and
