@@ -85,7 +85,7 @@ class Ahrs:
         gps = self.gps
         if gps is None or self._yaw_enu is None:
             return None
-        yaw_enu = self._yaw_at(t)
+        yaw_enu = self._yaw_enu + self._rate_enu * (t - self._yaw_t)  # _yaw_at(t)
         turn = yaw_enu - self._gps_yaw_enu  # ENU: CCW; in the NE plane that is a clockwise-negative turn
         c, s = math.cos(turn), math.sin(turn)
         # rotate the fix's NED velocity by the heading change (a CCW turn in ENU is -turn in NED)

@@ -373,7 +373,10 @@ class Autopilot:
     def calc_steering_to_heading(self, p: AutopilotParams, nav: NavState, t: float, dt: float, heading: float) -> None:
         out = self.attitude.steering_out_heading(p, t, dt, heading, nav.yaw_rad, nav.yaw_rate_rad_s, nav.vel_n_mps,
                                                  nav.vel_e_mps, self.motors.limits)
-        self.motors.set_steering(_steering_cd(out))
+        # max(-4500, min(4500, out * 4500)) written out (same result, NaN included): this runs at 50 Hz per tug
+        cd = out * 4500.0
+        cd = cd if cd < 4500.0 else 4500.0
+        self.motors.steering_cd = cd if cd > -4500.0 else -4500.0  # set_steering
 
     def calc_steering_from_turn_rate(self, p: AutopilotParams, nav: NavState, t: float, dt: float, rate: float) -> None:
         out = self.attitude.steering_out_rate(p, t, dt, rate, nav.yaw_rad, nav.yaw_rate_rad_s, nav.vel_n_mps,

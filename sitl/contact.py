@@ -231,18 +231,21 @@ class PairList:
         margin_m: the list's skin (0.3 m: re-listed about every 0.1 s at a tug's full speed).
     """
 
-    __slots__ = ("reach", "margin", "_i", "_j", "_travel")
+    __slots__ = ("reach", "margin", "_i", "_j", "_travel", "last_speed")
 
     def __init__(self, reach_m: float, margin_m: float = 0.3) -> None:
         self.reach, self.margin = reach_m, margin_m
         self._i = self._j = None
         self._travel = math.inf
+        self.last_speed = math.inf
+        """The fastest tug's speed at the last :meth:`pairs` call [m/s] (the world reuses it)."""
 
     def pairs(self, s: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pairs ``(i, j)``, i < j, closer than ``reach_m``, with distances, for the state ``s`` (6, N) after a
         step of ``dt`` (its velocity rows bound how far anyone moved)."""
         if s.shape[1]:
-            self._travel += dt * math.sqrt(float((s[3] * s[3] + s[4] * s[4]).max()))
+            self.last_speed = math.sqrt(float((s[3] * s[3] + s[4] * s[4]).max()))
+            self._travel += dt * self.last_speed
         if 2.0 * self._travel >= self.margin:
             self._i, self._j, _ = disc_pairs(s[:2].T, self.reach + self.margin)
             self._travel = 0.0

@@ -62,8 +62,18 @@ class Frame(NamedTuple):
     args: tuple
 
 
+_SPECS: dict[type, _Spec | None] = {}
+
+
 def _spec(cls: type) -> _Spec | None:
-    """The packing recipe of ``cls``, or None when it has numeric arrays or target fields (left to pymavlink)."""
+    """The packing recipe of ``cls`` (memoised: a pure function of pymavlink's class), or None when it has
+    numeric arrays or target fields (left to pymavlink)."""
+    if cls not in _SPECS:
+        _SPECS[cls] = _make_spec(cls)
+    return _SPECS[cls]
+
+
+def _make_spec(cls: type) -> _Spec | None:
     names = list(cls.fieldnames)
     if "target_system" in names or "target_component" in names:
         return None  # the vehicle routes targeted messages by their target: keep them real objects

@@ -206,7 +206,7 @@ class AttitudeControl:
         out = self.steer_pid.update_all(
             self.desired_turn_rate, yaw_rate, dt, limits.steer_left or limits.steer_right, p.str_rat_p,
             p.str_rat_i, p.str_rat_d, p.str_rat_imax, p.str_rat_fltt_hz, p.str_rat_flte_hz, p.str_rat_fltd_hz)
-        return out + self.steer_pid.ff(p.str_rat_ff)
+        return out + self.steer_pid.target * p.str_rat_ff  # + ff(STR_RAT_FF)
 
     def speed_control_active(self, t: float) -> bool:
         return self._speed_last_t is not None and t - self._speed_last_t <= _TIMEOUT_S
@@ -244,7 +244,7 @@ class AttitudeControl:
         out = self.speed_pid.update_all(
             self.desired_speed, speed, dt, limit, p.speed_p, p.speed_i, p.speed_d, p.speed_imax, p.speed_fltt_hz,
             p.speed_flte_hz, p.speed_fltd_hz)
-        out += self.speed_pid.ff(p.speed_ff) + base
+        out += self.speed_pid.target * p.speed_ff + base  # ff(SPEED_FF)
         self._throttle_limit_low = self._throttle_limit_high = False
         if not p.brake:
             if self.desired_speed >= 0.0 and out <= 0.0:

@@ -38,6 +38,7 @@ BARGE = -1
 
 _EPS_T = 1e-9  # time comparisons on the physics grid
 _TWO_PI = 2.0 * math.pi
+_NORMAL_BLOCK = 512
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,7 +117,10 @@ class CompassReading(NamedTuple):
 class _Bank:
     # Scheduling is a heap of (next sample time, body): a physics step pops the k bodies due, in
     # O(k log n), instead of scanning all n times with numpy (several calls of ~1 us each per step).
-    __slots__ = ("n", "period", "latency", "rng", "queue", "sources", "_next_min", "_heap")
+    # Normal draws come from a block drawn ahead (a generator's normals are the same values whether
+    # drawn one call per fix or many at once, in order), so a step does not pay a numpy call per bank.
+    __slots__ = ("n", "period", "latency", "rng", "queue", "sources", "_source_ids", "_next_min", "_heap", "_normals",
+                 "_used")
 
     def __init__(self, rate_hz: float, latency_s: float, n: int, rng: np.random.Generator,
                  sources: np.ndarray | None) -> None:
@@ -129,6 +133,18 @@ class _Bank:
         self._next_min = self._heap[0][0] if n else math.inf
         self.queue: deque[GpsReading | CompassReading] = deque()
         self.sources = np.arange(n) if sources is None else np.asarray(sources)
+        self._source_ids = [int(x) for x in self.sources]  # as Python ints, for the readings
+        self._normals: list[float] = []
+        self._used = 0
+
+    def _standard_normal(self, count: int) -> list[float]:
+        """The next ``count`` values of ``rng.standard_normal`` (as ``standard_normal(count)`` would give)."""
+        used = self._used
+        if used + count > len(self._normals):
+            self._normals = self._normals[used:] + self.rng.standard_normal(max(_NORMAL_BLOCK, count)).tolist()
+            used = 0
+        self._used = used + count
+        return self._normals[used:used + count]
 
     def due(self, t: float) -> bool:
         """True when at least one body's sample is due at ``t`` (cheap: one float compare)."""
@@ -138,15 +154,18 @@ class _Bank:
         """Indices (ascending) of the bodies due at ``t``, their next sample times advanced."""
         if t + _EPS_T < self._next_min:  # the common case: nobody due this physics step
             return None
-        heap, period = self._heap, self.period
+        heap, period, limit = self._heap, self.period, t + _EPS_T
         due = []
-        while heap and heap[0][0] <= t + _EPS_T:
+        while heap and heap[0][0] <= limit:
             due.append(heapq.heappop(heap))
         for t_i, i in due:
             nt = t_i + period  # stay on the grid; if the caller skipped time, jump ahead instead of bursting
             heapq.heappush(heap, (t + period if nt <= t else nt, i))
         self._next_min = heap[0][0]
-        return sorted(i for _, i in due)
+        indices = [i for _, i in due]
+        if len(indices) > 1:
+            indices.sort()
+        return indices
 
     def pop_available(self, t: float) -> list[GpsReading | CompassReading]:
         """Remove and return every queued reading with ``available_t_s <= t``, oldest first."""
@@ -188,19 +207,20 @@ class GpsBank(_Bank):
         p, k = self.params, len(due)
         # one draw: bias step, position noise, velocity noise. A physics step has a few fixes due, so the
         # arithmetic is done on Python floats (numpy calls would cost more than the math; same results)
-        wb, wp, wv = self.rng.standard_normal((3, k, 2)).tolist()
+        w = self._standard_normal(6 * k)  # standard_normal((3, k, 2)) flattened: bias steps, position, velocity
         walk = p.bias_walk_m_per_sqrt_s * math.sqrt(self.period)
         sigma, vsigma = p.noise_sigma_m, p.velocity_sigma_mps
         avail = t + self.latency
-        bias, src, queue = self.bias, self.sources, self.queue
-        for j, i in enumerate(due):
-            bx = float(bias[i, 0]) + walk * wb[j][0]
-            by = float(bias[i, 1]) + walk * wb[j][1]
+        bias, src, queue = self.bias, self._source_ids, self.queue
+        for j, i in enumerate(due):  # .item(): a Python float straight from the array
+            jb, jp, jv = 2 * j, 2 * (k + j), 2 * (2 * k + j)
+            bx = bias.item(i, 0) + walk * w[jb]
+            by = bias.item(i, 1) + walk * w[jb + 1]
             bias[i, 0], bias[i, 1] = bx, by
             vx, vy = vel(i) if callable(vel) else (float(vel[i, 0]), float(vel[i, 1]))
-            queue.append(GpsReading(t, avail, int(src[i]), float(pos[i, 0]) + bx + sigma * wp[j][0],
-                                    float(pos[i, 1]) + by + sigma * wp[j][1], vx + vsigma * wv[j][0],
-                                    vy + vsigma * wv[j][1], sigma))
+            queue.append(GpsReading(t, avail, src[i], float(pos[i, 0]) + bx + sigma * w[jp],
+                                    float(pos[i, 1]) + by + sigma * w[jp + 1], vx + vsigma * w[jv],
+                                    vy + vsigma * w[jv + 1], sigma))
 
 
 class CompassBank(_Bank):
@@ -219,11 +239,12 @@ class CompassBank(_Bank):
         if due is None:
             return
         p = self.params
-        w_yaw, w_rate = self.rng.standard_normal((2, len(due))).tolist()
+        k = len(due)
+        w = self._standard_normal(2 * k)  # standard_normal((2, k)) flattened: heading noise, then gyro noise
         sigma, gsigma = p.noise_sigma_rad, p.gyro_sigma_rps
         avail = t + self.latency
-        src, queue = self.sources, self.queue
+        src, queue = self._source_ids, self.queue
         for j, i in enumerate(due):  # Python floats, as in GpsBank.sample
-            z = float(yaw[i]) + sigma * w_yaw[j]
+            z = float(yaw[i]) + sigma * w[j]
             z = math.pi - (math.pi - z) % _TWO_PI  # wrap to (-pi, pi]
-            queue.append(CompassReading(t, avail, int(src[i]), z, float(yaw_rate[i]) + gsigma * w_rate[j]))
+            queue.append(CompassReading(t, avail, src[i], z, float(yaw_rate[i]) + gsigma * w[k + j]))

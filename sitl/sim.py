@@ -139,7 +139,7 @@ class Sim:
             for ahrs, ap in zip(self.ahrs, self.autopilots, strict=True):
                 nav = ahrs.nav(t)
                 if nav is not None:
-                    ap.update_nav(nav)
+                    ap.nav = nav  # ap.update_nav(nav), without the call (21 of them per loop at 20 tugs)
                 outs.append(ap.step(t, dt_loop))
             if self.n:
                 self._cmd[:] = outs[:self.n]  # one numpy call, not two element writes per tug

@@ -184,6 +184,8 @@ class World:
         self._rearm_t = np.full(n, np.inf)  # time re-arm after an impact; inf = only by distance
         self._outside = np.zeros(n, dtype=bool)
         self._any_outside = False
+        self._clear_m = -math.inf  # see _contacts
+        self._moved_m = 0.0
         self._pairs: set[tuple[int, int]] = set()
         self._pairlist = ct.PairList(2.0 * spec.contact.tug_collision_radius_m + spec.contact.contact_slop_m)
         self._incidents: list[Incident] = []
@@ -278,6 +280,7 @@ class World:
         self._att_point[i] = np.nan
         self._armed[i] = False
         self._rearm_t[i] = np.inf
+        self._clear_m = -math.inf
         self._rebuild()  # the barge keeps its velocity: momentum M_old nu = M_new nu + tug's share
 
     # ------------------------------------------------------------------ outputs
@@ -362,7 +365,8 @@ class World:
                 # world velocity of just the tugs sampled (R(psi) [u, v] in floats: _v_world's complex numpy
                 # product would cost ten calls for one or two fixes; it may differ from this in the last bit)
                 def vel(i: int, s: np.ndarray = s) -> tuple[float, float]:
-                    c, sn, u, v = math.cos(s[2, i]), math.sin(s[2, i]), float(s[3, i]), float(s[4, i])
+                    psi, u, v = s.item(2, i), s.item(3, i), s.item(4, i)
+                    c, sn = math.cos(psi), math.sin(psi)
                     return c * u - sn * v, sn * u + c * v
                 self._gps.sample(t, s[:2].T, vel)
             if self._cmp.due(t):
@@ -389,6 +393,7 @@ class World:
             self._pairs = set(zip(i.tolist(), j.tolist()))
             keep = over & ~(att[i] & att[j])
         if len(i) and keep.any():
+            self._clear_m = -math.inf  # tugs were pushed: check the hull and the workspace below
             dxy, dnu, dnu_b = ct.pair_response(
                 s[:2].T, self._v_world(), s[2], att, i[keep], j[keep], d[keep], cp, self._tug_minv,
                 self._comp.m_inv, b[:2], float(b[2]))
@@ -396,9 +401,21 @@ class World:
             s[3:] += dnu.T
             b[3:] += dnu_b
             self._follow()
+        # Skip the hull and workspace checks while no tug can have reached either: after a check that found
+        # every tug free, far from the hull and inside, _clear_m is the smallest margin to either limit, and
+        # the tugs' and the barge's centres have since moved at most _moved_m (speeds times dt, the same
+        # bound the Verlet pair list uses).
+        b = self._b
+        self._moved_m += self.dt * (self._pairlist.last_speed + math.hypot(b[3], b[4]))
+        if self._moved_m < self._clear_m:
+            return
+        self._clear_m, self._moved_m = -math.inf, 0.0
         dist = self._barge_contacts(cp, t)  # centre distances before the hull push-out: fine for the workspace
-        if not self._any_outside and dist.max() <= cp.workspace_radius_m:
-            return  # the usual case, in one numpy call: everybody inside, nobody was outside
+        dmax = dist.max()
+        if not self._any_outside and dmax <= cp.workspace_radius_m:
+            if not self._att_idx.size and self._armed.all():
+                self._clear_m = min(float(dist.min()) - self._broad, cp.workspace_radius_m - float(dmax))
+            return  # the usual case: everybody inside, nobody was outside
         out = dist > cp.workspace_radius_m
         new = out & ~self._outside
         if new.any():
