@@ -136,13 +136,16 @@ def body_frame(points_world: np.ndarray, barge: BargeEstimate) -> np.ndarray:
     return rotate(np.asarray(points_world, dtype=float) - barge.position_m, -barge.yaw_rad)
 
 
-def _body_point(p: np.ndarray, barge: BargeEstimate) -> tuple[float, float]:
-    # body_frame for the one own point on Python floats (the same operations as `rotate`): the
-    # control path runs once per tick, and numpy's per-call cost exceeds the arithmetic here.
+def _body_points(points: np.ndarray, barge: BargeEstimate) -> list[tuple[float, float]]:
+    # body_frame of a few points (the own tug, its neighbours) on Python floats, with the same
+    # operations as `rotate`: for a handful of points numpy's per-call cost exceeds the arithmetic.
     c, s = math.cos(-barge.yaw_rad), math.sin(-barge.yaw_rad)
-    (px, py), (bx, by) = np.asarray(p, dtype=float).tolist(), barge.position_m.tolist()
-    dx, dy = px - bx, py - by
-    return c * dx - s * dy, s * dx + c * dy
+    bx, by = barge.position_m.tolist()
+    out = []
+    for px, py in np.asarray(points, dtype=float).reshape(-1, 2).tolist():
+        dx, dy = px - bx, py - by
+        out.append((c * dx - s * dy, s * dx + c * dy))
+    return out
 
 
 def law_velocity(
@@ -171,9 +174,8 @@ def _field_velocity(
     neighbours_attached: np.ndarray | None,
 ) -> tuple[np.ndarray, float, np.ndarray, BoundaryPoint]:
     # `field_velocity`, plus the hull projection of the tug (compute's clearance reuses it).
-    rx, ry = _body_point(own_position_m, barge)
-    r_i = np.array([rx, ry])
-    r_n = body_frame(neighbours_m, barge) if len(neighbours_m) else np.zeros((0, 2))
+    r_i = np.array(_body_points(own_position_m, barge)[0])
+    r_n = np.array(_body_points(neighbours_m, barge)) if len(neighbours_m) else np.zeros((0, 2))
     u, phi = law_velocity(law, r_i, r_n, hull, field, neighbours_attached)
     bp = hull.closest_boundary_point(r_i)
     ux, uy = docking_limit(u, r_i, hull, field.robot_radius, params, bp).tolist()

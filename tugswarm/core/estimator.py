@@ -284,7 +284,11 @@ class BargeEstimator:
 
 
 class NeighbourTrack:
-    """A neighbour's constant-velocity track, at the time of its last message."""
+    """A neighbour's constant-velocity track, at the time of its last message.
+
+    Positions, velocities and covariances may be arrays or plain sequences of floats (the neighbour
+    table passes a message's numbers as tuples).
+    """
 
     __slots__ = ("params", "track")
 
@@ -300,7 +304,7 @@ class NeighbourTrack:
         # The reported covariance, symmetrised, plus the floor; velocity noise from the params. On
         # Python floats into one array: this runs for every neighbour message.
         p = self.params
-        (xx, xy), (yx, yy) = np.asarray(pos_cov_m2, dtype=float).tolist()
+        (xx, xy), (yx, yy) = pos_cov_m2.tolist() if isinstance(pos_cov_m2, np.ndarray) else pos_cov_m2
         floor, vel = p.min_pos_std_m**2, p.neighbour_vel_std_mps**2
         off = 0.5 * (xy + yx)
         return np.array([[0.5 * (xx + xx) + floor, off, 0.0, 0.0], [off, 0.5 * (yy + yy) + floor, 0.0, 0.0],

@@ -293,7 +293,10 @@ class Track:
     @property
     def finite(self) -> bool:
         """False if a NaN or infinity got into ``x`` or ``P`` (then only a restart helps)."""
-        return bool(np.isfinite(self.ekf.x).all() and np.isfinite(self.ekf.P).all())
+        x, P = self.ekf.x, self.ekf.P
+        # Checked before every update of a track that can restart: one reduction per array first (a
+        # sum is finite only if every entry is); only a sum that overflowed needs the exact test.
+        return math.isfinite(x.sum() + P.sum()) or bool(np.isfinite(x).all() and np.isfinite(P).all())
 
     def _set(self, x: np.ndarray, P: np.ndarray) -> None:
         if self.model.angle_index is not None:

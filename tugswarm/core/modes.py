@@ -126,6 +126,9 @@ def apply(phase: Phase, trigger: Trigger) -> Phase:
     return TRANSITIONS[phase].get(trigger, phase)
 
 
+_RANK = {trigger: rank for rank, trigger in enumerate(Trigger)}
+
+
 def step(phase: Phase, triggers: frozenset[Trigger] | set[Trigger]) -> tuple[Phase, list[tuple[Phase, Trigger, Phase]]]:
     """Apply every true trigger in `Trigger` declaration order.
 
@@ -133,13 +136,16 @@ def step(phase: Phase, triggers: frozenset[Trigger] | set[Trigger]) -> tuple[Pha
         The final phase and the transitions taken ``(from, trigger, to)``, in order.
     """
     taken: list[tuple[Phase, Trigger, Phase]] = []
-    for trigger in Trigger:  # declaration order: deterministic, independent of set iteration
-        if trigger in triggers:
-            nxt = apply(phase, trigger)
-            if nxt is not phase:
-                taken.append((phase, trigger, nxt))
-                phase = nxt
+    # Declaration order: deterministic, independent of set iteration. Sorting the few true triggers
+    # hashes each once (enum hashing is Python code); testing all of `Trigger` against the set, every
+    # tick, hashed every member.
+    for trigger in sorted(triggers, key=_RANK.__getitem__):
+        nxt = apply(phase, trigger)
+        if nxt is not phase:
+            taken.append((phase, trigger, nxt))
+            phase = nxt
     return phase, taken
+
 
 
 def reachable(start: Phase = Phase.CONNECTING) -> list[Phase]:

@@ -118,16 +118,16 @@ class Neighbour:
         return (not self.alive) or t - self.track.t > timeout_s
 
 
-def _xy(msg: TugState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    pos = np.array([msg.x_m, msg.y_m])
-    vel = np.array([msg.vx_mps, msg.vy_mps])
-    cov = np.array([[msg.cov_xx_m2, msg.cov_xy_m2], [msg.cov_xy_m2, msg.cov_yy_m2]])
-    return pos, vel, cov
+def _xy(msg: TugState) -> tuple[tuple[float, float], tuple[float, float], tuple[tuple[float, float], ...]]:
+    # Position, velocity and position covariance as the tracks take them. Plain tuples: every
+    # neighbour message passes here, and NeighbourTrack builds its own arrays from the numbers.
+    xy = msg.cov_xy_m2
+    return (msg.x_m, msg.y_m), (msg.vx_mps, msg.vy_mps), ((msg.cov_xx_m2, xy), (xy, msg.cov_yy_m2))
 
 
 def _finite(msg: TugState) -> bool:
     values = (msg.t, msg.x_m, msg.y_m, msg.vx_mps, msg.vy_mps, msg.cov_xx_m2, msg.cov_xy_m2, msg.cov_yy_m2, msg.yaw_rad)
-    return all(math.isfinite(v) for v in values)
+    return all(map(math.isfinite, values))
 
 
 class NeighbourTable:
@@ -195,11 +195,12 @@ class NeighbourTable:
     def stale_near(self, t: float, own_position: np.ndarray, range_m: float) -> list[str]:
         """Ids of stale, unacknowledged neighbours last seen within ``range_m`` of ``own_position``."""
         out = []
+        ox, oy = own_position.tolist()
         for tug_id, e in sorted(self._by_id.items()):
             if e.acknowledged or not e.stale(t, self.params.timeout_s):
                 continue
-            d = e.track.last_position() - own_position
-            if math.hypot(d[0], d[1]) <= range_m:
+            x, y = e.track.last_position().tolist()
+            if math.hypot(x - ox, y - oy) <= range_m:
                 out.append(tug_id)
         return out
 
@@ -226,18 +227,23 @@ class NeighbourTable:
         Returns:
             ``(ids, positions)`` with positions of shape (M, 2), by id.
         """
+        # Every tick, for every neighbour: on Python floats (the same arithmetic as
+        # NeighbourTrack.position_at), one array at the end.
         timeout = self.params.timeout_s
+        ox, oy = own_position.tolist()
         ids: list[str] = []
-        rows: list[np.ndarray] = []
+        rows: list[tuple[float, float]] = []
         for tug_id, e in sorted(self._by_id.items()):
             if e.stale(t, timeout):
                 if not e.acknowledged:
                     continue
-                position = e.track.last_position().copy()
+                x, y = e.track.last_position().tolist()
             else:
-                position = e.track.position_at(t)
-            d = position - own_position
-            if math.hypot(d[0], d[1]) <= range_m:
+                x, y, vx, vy = e.track.track.x.tolist()
+                dt = t - e.track.t
+                if dt > 0.0:
+                    x, y = x + vx * dt, y + vy * dt
+            if math.hypot(x - ox, y - oy) <= range_m:
                 ids.append(tug_id)
-                rows.append(position)
+                rows.append((x, y))
         return ids, (np.array(rows) if rows else np.zeros((0, 2)))

@@ -160,8 +160,7 @@ class TugCore:
             self.counters.add("rejected", f"{what}:reset")
 
     def _absurd(self, x: float, y: float, vx: float, vy: float) -> bool:
-        values = (x, y, vx, vy)
-        return not all(math.isfinite(v) for v in values) or math.hypot(x, y) > self.tuning.max_distance_m or math.hypot(vx, vy) > self.tuning.max_speed_mps
+        return not all(map(math.isfinite, (x, y, vx, vy))) or math.hypot(x, y) > self.tuning.max_distance_m or math.hypot(vx, vy) > self.tuning.max_speed_mps
 
     def _position(self, ev: vh.GlobalPosition) -> None:
         if not (math.isfinite(ev.lat_deg) and math.isfinite(ev.lon_deg)):
@@ -200,8 +199,9 @@ class TugCore:
             if self._absurd(msg.x_m, msg.y_m, msg.vx_mps, msg.vy_mps):
                 self.counters.add("rejected", "neighbour:absurd")
                 return
-            own = self.own.estimate(t) if self.neighbours.params.comms_range_m is not None else None
-            verdict = self.neighbours.receive(t, msg, None if own is None else own.position_m)
+            # The comms-range model needs our position only (not the covariance): a cheaper prediction.
+            own = self.own.position_at(t) if self.neighbours.params.comms_range_m is not None else None
+            verdict = self.neighbours.receive(t, msg, own)
             if verdict.counter is not None:
                 self.counters.add(verdict.counter, f"neighbour:{verdict.value}")
         elif isinstance(msg, BargePose):
@@ -396,15 +396,13 @@ class TugCore:
         rates = self.config.rates
         due, self._next["state"] = _due(t, self._next["state"], 1.0 / rates.state_hz)
         if due and own is not None and own.heading_known:
-            cov = own.position_cov_m2
-            values = (*own.position_m, *own.velocity_mps, cov[0, 0], cov[0, 1], cov[1, 1], own.yaw_rad)
-            if all(math.isfinite(float(v)) for v in values):
+            (x, y), (vx, vy) = own.position_m.tolist(), own.velocity_mps.tolist()  # Python floats, as the wire wants
+            (cxx, cxy), (_, cyy) = own.position_cov_m2.tolist()
+            if all(math.isfinite(v) for v in (x, y, vx, vy, cxx, cxy, cyy, own.yaw_rad)):
                 self._seq["state"] = (self._seq["state"] + 1) % 2**32
                 out.append(Publish(kind=PublishKind.STATE, message=TugState(
-                    tug_id=self.tug_id, seq=self._seq["state"], t=t,
-                    x_m=float(own.position_m[0]), y_m=float(own.position_m[1]),
-                    vx_mps=float(own.velocity_mps[0]), vy_mps=float(own.velocity_mps[1]),
-                    cov_xx_m2=float(cov[0, 0]), cov_xy_m2=float(cov[0, 1]), cov_yy_m2=float(cov[1, 1]),
+                    tug_id=self.tug_id, seq=self._seq["state"], t=t, x_m=x, y_m=y, vx_mps=vx, vy_mps=vy,
+                    cov_xx_m2=cxx, cov_xy_m2=cxy, cov_yy_m2=cyy,
                     yaw_rad=float(own.yaw_rad), phase=WirePhase[self.phase.name], attached=self.phase is Phase.ATTACHED,
                 )))
         due, self._next["status"] = _due(t, self._next["status"], 1.0 / rates.status_hz)
