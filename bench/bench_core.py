@@ -192,6 +192,8 @@ def main() -> None:
         w99, c99 = stats[name][1], stats[name][3]
         verdict = lambda v: "met" if v <= 1000 else "MISSED"  # noqa: E731
         print(f"target p99 <= 1000 us, {name}: wall {verdict(w99)}, cpu {verdict(c99)}")
+    # 10 periods a second: the core's share of one CPU at the default rates (p50), for the CPU-per-daemon budget
+    print(f"core at 10 Hz with {N_NEIGHBOURS} neighbours: {stats['period'][2] * 10 / 1e6 * 100:.1f} % of one core (cpu p50)")
 
 
 def _load() -> str:

@@ -28,11 +28,13 @@ filterpy's `ExtendedKalmanFilter.predict` only applies a linear ``F x`` (its doc
 ``predict_x`` for a nonlinear model). We predict with the procedural `ekf_predict` (``x = f(x, dt)``,
 ``P = F P F' + Q``). The update is filterpy's `update`, equation for equation (Joseph form, the same
 products in the same order, the residual hook), run here on the filterpy EKF's own ``x``, ``P``,
-``y``, ``S``, ``SI``, ``K``: filterpy's method spends most of its ~80 us in `scipy.linalg.inv`'s
-argument checks and dispatch and in a `deepcopy` of ``z``, for matrices of at most 4x4, while the
-core runs a dozen updates per 10 Hz period. `small_inverse` replaces scipy's inverse (closed form
-up to 2x2, `numpy.linalg.inv` above). `ekf_update` is the procedural twin; tests check both against
-filterpy's `update` (filterpy's ``test_procedure_form`` idea).
+``y``, ``S``, ``SI``, ``K``, with two changes that only cost less: `small_inverse` instead of
+`scipy.linalg.inv` (whose argument checks and dispatch are the slowest part of filterpy's method on
+a loaded machine), and no `deepcopy` of ``z`` or copies of the posterior. It also stops at the gate:
+a refused measurement costs the innovation only. The core runs about a dozen updates per 10 Hz
+period (bench/bench_core.py: a track update went from ~60 to ~43 us CPU on the 2-core machine at
+load 3). `ekf_update` is the procedural twin; tests check both against filterpy's `update`
+(filterpy's ``test_procedure_form`` idea).
 
 State orders and the models themselves: `tugswarm.core.process_models` (re-exported here).
 
@@ -199,10 +201,11 @@ def small_inverse(S: np.ndarray) -> np.ndarray:
     """``S^-1`` of a small innovation covariance (a new array); what filterpy's `update` gets from scipy.
 
     Up to 4x4 (every measurement in the core) in closed form on Python floats, larger with
-    `numpy.linalg.inv`: a few microseconds instead of `scipy.linalg.inv`'s ~40 us of checks and
-    dispatch, or numpy's ~10 us. Agrees with scipy to round-off (tests). A non-finite or singular
-    ``S`` goes to `scipy.linalg.inv` itself, so it raises exactly what filterpy's `update` raised
-    (ValueError, LinAlgError).
+    `numpy.linalg.inv`. Measured (CPU, load 3): 2x2 4 us, 4x4 8 us, where `scipy.linalg.inv` and
+    `numpy.linalg.inv` take 9 us for any size; at load 12-20 scipy's took 60-90 us (its Python-level
+    checks suffer most from a thrashed cache). Agrees with scipy to round-off (tests). A non-finite or
+    singular ``S`` goes to `scipy.linalg.inv` itself, so it raises exactly what filterpy's `update`
+    raised (ValueError, LinAlgError).
     """
     inverse = _CLOSED_FORM.get(S.shape[0])
     if inverse is not None:
