@@ -136,12 +136,15 @@ class _Decoder(NamedTuple):
     struct: struct.Struct
     order: Any
     """itemgetter from the wire order to the call order (no arrays), or None (arrays: pymavlink's rules)."""
+    chars: tuple[int, ...]
+    """Call-order indices of the char fields (their trailing NULs are stripped, as pymavlink does)."""
 
 
 def _decoder(cls: type) -> _Decoder:
     plain = sum(cls.lengths) == len(cls.lengths)
     order = itemgetter(*cls.orders) if plain and len(cls.orders) > 1 else None
-    return _Decoder(cls, bytes((cls.crc_extra,)), cls.unpacker, order)
+    chars = tuple(i for i, ftype in enumerate(cls.fieldtypes) if ftype == "char")
+    return _Decoder(cls, bytes((cls.crc_extra,)), cls.unpacker, order, chars)
 
 
 _DECODERS: dict[int, _Decoder] = {}
@@ -165,9 +168,9 @@ def _decode(d: _Decoder, frame: bytes, crc: int) -> mavlink2.MAVLink_message:
             n = lengths[order]
             tip = sum(lengths[:order])
             fields.append(t[tip] if n == 1 or isinstance(t[tip], bytes) else list(t[tip:tip + n]))
-    for i, value in enumerate(fields):
-        if isinstance(value, bytes):
-            fields[i] = value.rstrip(b"\x00")
+    for i in d.chars:
+        if isinstance(fields[i], bytes):
+            fields[i] = fields[i].rstrip(b"\x00")
     m = d.cls(*fields)
     msgbuf = bytearray(frame)
     m._signed = False
@@ -191,7 +194,7 @@ def parse_datagram(data: bytes) -> list[mavlink2.MAVLink_message] | None:
         stop = pos + data[pos + 1] + 12
         if stop > end:
             return None
-        frame = data[pos:stop]
+        frame = data if pos == 0 and stop == end else data[pos:stop]
         msgid = frame[7] | frame[8] << 8 | frame[9] << 16
         d = _DECODERS.get(msgid)
         if d is None:

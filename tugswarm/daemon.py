@@ -178,6 +178,12 @@ class TugDaemon:
         while not self.stop:
             for t, data in link.recv():
                 yield self._remember(MavlinkIn(t, data))
+            # A fresh own position ticks *before* the neighbours' samples are drained: those cost about
+            # 0.13 ms each (19 neighbours at 10 Hz: ~2.5 ms per period), the setpoint should not wait.
+            now = clock.now()
+            if now >= sched.next_tick():
+                sched.ticked(now)
+                yield self._remember(TickIn(now))
             for s in bus.poll():
                 yield self._remember(ZenohIn(s.t, s.key, s.payload))
             for p in bus.poll_presence():

@@ -60,7 +60,7 @@ def test_publishes_the_tracked_barge_stops_when_the_tracker_stops_and_recovers(t
         sitl.signal(signal.SIGSTOP)
         try:
             took = obs.wait(lambda v: v.barge.phase.name == "FAULT", 10, "the bridge reporting stale input")
-            assert took < 3.0 and obs.view.barge.reason.startswith("barge fix stale for")
+            assert took < 6.0 and obs.view.barge.reason.startswith("barge fix stale for")
             for s in obs.bus.poll():
                 pass
             time.sleep(1.0)

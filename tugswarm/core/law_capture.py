@@ -118,6 +118,11 @@ class CaptureLaw:
     order, a robot moving towards it backs off instead; 0 = never."""
     passes: int = 3
     """Cyclic projection passes of the safety filter's fallback."""
+    landing_tolerance: float = 0.25
+    """Dead band around the landing point, as a fraction of ``dmin``: within it the robot descends straight
+    to the hull (the arc offset counts from the band's edge, so the nominal stays continuous). A boat
+    steers by its heading and cannot settle a landing point to the millimetre; without the band it circles
+    the point at funnel height instead of docking (seen in the SITL pair test)."""
     name: str = "capture"
 
     def __post_init__(self) -> None:
@@ -128,7 +133,7 @@ class CaptureLaw:
             value = getattr(self, key)
             if value is not None and not value > 0:
                 raise ValueError(f"{key}: must be > 0 or None, got {value}")
-        for key in ("landing_margin", "verify_slack", "yield_margin", "passes"):
+        for key in ("landing_margin", "verify_slack", "yield_margin", "passes", "landing_tolerance"):
             if not getattr(self, key) >= 0:
                 raise ValueError(f"{key}: must be >= 0, got {getattr(self, key)}")
         if not self.lane_factor >= 1.0:
@@ -215,8 +220,9 @@ class CaptureLaw:
         delta = np.nan_to_num(np.where(free_here, ascent, escape), posinf=_BIG, neginf=-_BIG)
 
         # ---- nominal: to the lane point above the landing point, down the funnel near it
-        step = np.clip(delta, -lane, lane)
-        e_ref = lane * np.minimum(1.0, np.abs(delta) / (self.funnel * lane))
+        aim = np.sign(delta) * np.maximum(np.abs(delta) - self.landing_tolerance * params.dmin, 0.0)
+        step = np.clip(aim, -lane, lane)
+        e_ref = lane * np.minimum(1.0, np.abs(aim) / (self.funnel * lane))
         w = step[:, None] * tangent - (e - e_ref)[:, None] * normal
         wn = np.hypot(w[:, 0], w[:, 1])
         speed = np.maximum(self.gain_per_s * wn, self.dock_speed_mps)
@@ -312,7 +318,13 @@ def _exact_qp(u0: NDArray[np.float64], ax: NDArray[np.float64], ay: NDArray[np.f
     # bind and are dropped, which leaves a handful per robot
     gap = bb - (ax * u0[:, 0:1] + ay * u0[:, 1:2])
     relevant = -gap <= np.hypot(u0[:, 0], u0[:, 1])[:, None] + 1e-12
-    keep = max(int(relevant.sum(axis=1).max()), 1)
+    count = relevant.sum(axis=1)
+    if len(u0) > 1 and count.max() > 4 and (count <= 4).any():  # a few crowded robots: solve them apart
+        out = np.empty_like(u0)
+        for part in (count <= 4, count > 4):
+            out[part] = _exact_qp(u0[part], ax[part], ay[part], bb[part], fallback[part])
+        return out
+    keep = max(int(count.max()), 1)
     cols = np.argsort(~relevant, axis=1, kind="stable")[:, :keep]
     rows = np.arange(len(u0))[:, None]
     live = relevant[rows, cols]
