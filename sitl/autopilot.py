@@ -327,7 +327,8 @@ class Autopilot:
         if self.mode == _INITIALISING and t - self.t_boot >= self.boot_s:
             if self.tracker or not self.set_mode(self.p.initial_mode):  # unusable INITIAL_MODE: HOLD
                 self.set_mode(Mode.HOLD)
-        self._update_origin_and_home(t)
+        if not self.armed or self.ekf_origin_ne is None:  # armed with an origin: nothing to update (usual)
+            self._update_origin_and_home(t)
         p = self.params.autopilot_params()
         nav = self.nav
         if nav is None or self.mode == _INITIALISING:

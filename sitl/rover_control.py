@@ -297,6 +297,8 @@ class Motors:
         self.limits = MotorLimits()
         self.left = 0.0
         self.right = 0.0
+        self._mixer_p: AutopilotParams | None = None
+        self._mixer = (1.0, -1.0, 0.0)
 
     def set_throttle(self, p: AutopilotParams, armed: bool, throttle_pct: float) -> None:
         if not armed:
@@ -322,21 +324,22 @@ class Motors:
             thr_lower |= slewed > self.throttle_pct
             self.throttle_pct = slewed
         self._throttle_prev_pct = self.throttle_pct
-        throttle, steering = self.throttle_pct, self.steering_cd
-        cap = p.thr_max * 100.0
-        steer_left |= not armed or steering <= -4500.0
-        steer_right |= not armed or steering >= 4500.0
-        thr_lower |= not armed or throttle <= -cap
-        thr_upper |= not armed or throttle >= cap
-        if not armed:
+        if not armed:  # every limit set, outputs zero
             self.limits = _ALL_LIMITS
             self.left = self.right = 0.0
             return 0.0, 0.0
+        throttle, steering = self.throttle_pct, self.steering_cd
+        cap = p.thr_max * 100.0
+        steer_left = steering <= -4500.0
+        steer_right = steering >= 4500.0
+        thr_lower |= throttle <= -cap
+        thr_upper |= throttle >= cap
         steer = (-4500.0 if steering < -4500.0 else 4500.0 if steering > 4500.0 else steering) / 4500.0
         thr = throttle * 0.01
-        asym = p.thst_asym if p.thst_asym > 1.0 else 1.0
-        lower = -1.0 / asym
-        best = (1.0 + lower) * 0.5
+        if p is not self._mixer_p:  # the asymmetry constants change only with the parameter snapshot
+            asym = p.thst_asym if p.thst_asym > 1.0 else 1.0
+            self._mixer_p, self._mixer = p, (asym, -1.0 / asym, (1.0 + -1.0 / asym) * 0.5)
+        asym, lower, best = self._mixer
         steer_range = ((thr if thr > 0.0 else 0.0) - lower) if thr < best else (1.0 - best)
         if steer > steer_range:
             steer, steer_right = steer_range, True
@@ -346,7 +349,9 @@ class Motors:
             thr, thr_upper = 1.0, True
         elif thr < lower:
             thr, thr_lower = lower, True
-        saturation = max(thr + abs(steer), (thr - abs(steer)) / lower)
+        abs_steer = abs(steer)
+        sat_ahead, sat_astern = thr + abs_steer, (thr - abs_steer) / lower
+        saturation = sat_astern if sat_astern > sat_ahead else sat_ahead  # max() exactly, NaN included
         if saturation > 1.0:
             steer_orig, thr_orig = steer, thr
             mix = constrain(p.str_thr_mix, 0.0, 1.0)

@@ -282,6 +282,16 @@ class Vehicle:
     def send_now(self, name: str, msg: mavlink2.MAVLink_message) -> None:
         """Pack ``msg`` into the outbox (sent at the next :meth:`poll`)."""
         del name
+        mav = self.mav
+        if type(msg) is Frame and not mav.signing.sign_outgoing:
+            # _pack's fast-frame case written out (a Frame never has a target): all periodic telemetry
+            buf = pack_frame(msg, mav.seq, mav.srcSystem, mav.srcComponent)
+            mav.seq = (mav.seq + 1) % 256
+            c = self.counters
+            c.tx_packets += 1
+            c.tx_bytes += len(buf)
+            self._out.append((buf, None))
+            return
         target = None if type(msg) is Frame else getattr(msg, "target_system", 0) or None
         self._out.append((self._pack(msg), target))
 
@@ -354,10 +364,24 @@ class Vehicle:
         return self._route()
 
     def _route(self) -> list[tuple[Hashable, bytes]]:
-        if not self._out:
+        outbox = self._out
+        if not outbox:
             return []
-        buffers: dict[Hashable, list[bytes]] = {}
         valid = {k: c for k, c in self._clients.items() if c.valid}
+        if all(target is None for _, target in outbox):
+            # the usual poll (telemetry only): every client gets the same datagrams, so cut them once
+            # (same bytes and order as the per-client loop below)
+            chunks, parts, size = [], [], 0
+            for packet, _ in outbox:
+                if parts and size + len(packet) > _MTU:
+                    chunks.append(b"".join(parts))
+                    parts, size = [], 0
+                parts.append(packet)
+                size += len(packet)
+            chunks.append(b"".join(parts))
+            outbox.clear()
+            return [(key, chunk) for key in valid for chunk in chunks]
+        buffers: dict[Hashable, list[bytes]] = {}
         for packet, target in self._out:
             keys = [k for k, c in valid.items() if target in c.systems] if target is not None else []
             for key in keys or valid:
