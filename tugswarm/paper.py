@@ -171,7 +171,7 @@ def run_figure(name: str, cfg: FleetConfig, out: Path, *, horizon_s: float | Non
     starts = start_positions(cfg, 1, cfg.fleet.seed)
     sim = swarm_params(cfg, horizon_s=horizon_s, record_every=1, record_positions=True)
     result = simulate(starts, cfg.hull, cfg.field, make_law(cfg.controller.law), sim)
-    q_opt = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin).q
+    q_opt = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin, cfg.field.robot_radius).q
     out.mkdir(parents=True, exist_ok=True)
     data = summary(name, cfg, result, starts, q_opt)
     data["files"] = [p.name for p in _plots(name, cfg, result, q_opt, out)] + ["summary.json"]

@@ -149,7 +149,7 @@ def run_study(cfg: FleetConfig, trials: int, seed: int, laws: list[str], *,
     """
     starts = start_positions(cfg, trials, seed)
     sim = swarm_params(cfg, horizon_s=horizon_s, record_every=1 if check_phi else None)
-    q_opt = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin).q
+    q_opt = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin, cfg.field.robot_radius).q
     digest = hashlib.sha256(np.ascontiguousarray(starts).tobytes()).hexdigest()[:16]  # same trials for every law
     rows = []
     for name in laws:

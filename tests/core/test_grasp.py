@@ -7,8 +7,11 @@ import itertools
 import numpy as np
 import pytest
 
+from tugswarm.core.geometry import Hull
 from tugswarm.core.grasp import (
     max_transfer,
+    offset_vertices,
+    optimal_grasp,
     optimal_grasp_vertices,
     perimeter_points,
     select_on_candidates,
@@ -118,3 +121,108 @@ def test_pointed_hull_placement_is_feasible() -> None:
 def test_too_many_robots_is_an_error_naming_robots() -> None:
     with pytest.raises(ValueError, match="robots"):
         optimal_grasp_vertices(RECT, 30, 0.25)
+
+
+# --- disc robots: centres on the offset curve, centre spacing dmin + 2 rho ---------------------------------
+
+BARGE = np.array([[1.1, -0.4], [1.1, 0.4], [-1.1, 0.4], [-1.1, -0.4]])  # configs/scenarios/fleet6.toml
+
+
+def _chord_sag(radius: float, step_rad: float = np.pi / 16) -> float:
+    return radius * (1.0 - np.cos(step_rad / 2))
+
+
+def test_zero_radius_is_the_point_optimum_exactly() -> None:
+    """robot_radius = 0 is the original computation (the Fig. 6 reproduction's q* = 18.147253969577314)."""
+    hull = Hull.from_vertices(RECT)
+    a, ref = optimal_grasp(hull, 20, 0.25, robot_radius=0.0), optimal_grasp_vertices(hull.vertices, 20, 0.25)
+    assert a.q == ref.q == 18.147253969577314
+    np.testing.assert_array_equal(a.positions, ref.positions)
+    hull = Hull.from_vertices(PENTAGON)
+    assert optimal_grasp(hull, 5, 0.5).q == optimal_grasp_vertices(hull.vertices, 5, 0.5).q
+    np.testing.assert_array_equal(offset_vertices(RECT, 0.0), RECT)
+
+
+@pytest.mark.parametrize("vertices", [RECT, PENTAGON, SHIP, BARGE[::-1]], ids=["rect", "pentagon", "ship", "cw-barge"])
+def test_offset_curve_is_the_dilated_hull(vertices: np.ndarray) -> None:
+    """Vertices exactly ``rho`` from the hull, chord midpoints at most the sag inside, convex, counter-clockwise."""
+    rho = 0.3
+    hull = Hull.from_vertices(vertices)
+    off = offset_vertices(vertices, rho)
+    np.testing.assert_allclose(hull.distance(off), rho, atol=1e-12)
+    mid = 0.5 * (off + np.roll(off, -1, axis=0))
+    d = hull.distance(mid)
+    assert (d <= rho + 1e-12).all() and (d >= rho - _chord_sag(rho) - 1e-12).all()
+    e = np.roll(off, -1, axis=0) - off
+    keep = np.hypot(*e.T) > 1e-12
+    e = e[keep]
+    assert (e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0] > -1e-12).all()
+    assert _perimeter(off) == pytest.approx(hull.perimeter + 2 * np.pi * rho, rel=1e-3)
+
+
+@pytest.mark.parametrize(("vertices", "n", "dmin", "rho"), [
+    (RECT, 3, 0.5, 0.25), (RECT, 2, 0.9, 0.5), (PENTAGON, 3, 0.6, 0.3), (HEXAGON, 4, 0.4, 0.2),
+    (BARGE, 4, 0.2, 0.25), (SHIP, 3, 0.5, 0.2),
+], ids=["rect3", "rect2", "pentagon3", "hexagon4", "barge4", "ship3"])
+def test_disc_optimum_is_sandwiched_by_brute_force_on_the_true_offset_curve(
+        vertices: np.ndarray, n: int, dmin: float, rho: float) -> None:
+    """Grid brute force on the (finely resolved) offset curve brackets the chorded optimum.
+
+    Lower: a grid placement ``D + 2 sag`` apart, each arc point moved in along its radius onto a chord (at most
+    ``sag``), is feasible for the chorded curve. Upper: the optimum moved out onto the arcs (``sag``) and onto
+    the nearest grid point (``h``) is ``D - 2 sag - 2h`` apart. ``D = dmin + 2 rho``.
+    """
+    hull = Hull.from_vertices(vertices)
+    opt = optimal_grasp(hull, n, dmin, robot_radius=rho)
+    spacing = dmin + 2 * rho
+    assert opt.min_spacing_m >= spacing - 1e-9
+    sag = _chord_sag(rho) + _chord_sag(rho, 1e-3)
+    assert (hull.distance(opt.positions) >= rho - sag - 1e-12).all()
+    assert (hull.distance(opt.positions) <= rho + 1e-12).all()
+    fine = offset_vertices(vertices, rho, arc_step_rad=1e-3)  # the true curve to within 1e-7 rho
+    m = 50 if n == 4 else 100
+    h = _perimeter(fine) / m
+    grid = perimeter_points(fine, np.arange(m) * h)
+    lower = _brute(grid, n, spacing + 2 * sag) - n * sag
+    upper = _brute(grid, n, spacing - 2 * sag - 2 * h) + n * (sag + h)
+    assert lower - 1e-9 <= opt.q <= upper + 1e-9
+
+
+@pytest.mark.parametrize(("n", "dmin", "rho"), [(3, 0.5, 0.25), (4, 0.2, 0.25)])
+def test_dynamic_programme_is_exact_on_the_chorded_curve(n: int, dmin: float, rho: float) -> None:
+    """The chorded curve has many 169-degree vertices; the programme is still bracketed by a grid on it."""
+    off = offset_vertices(BARGE, rho)
+    opt = optimal_grasp_vertices(off, n, dmin + 2 * rho)
+    assert opt.exact
+    m = 60 if n == 4 else 120
+    h = _perimeter(off) / m
+    grid = perimeter_points(off, np.arange(m) * h)
+    assert _brute(grid, n, dmin + 2 * rho) - 1e-9 <= opt.q <= _brute(grid, n, dmin + 2 * rho - 2 * h) + n * h + 1e-9
+
+
+@pytest.mark.parametrize("roll", [0, 1, 2, 3])
+def test_disc_reference_is_what_the_swarm_can_reach(roll: int) -> None:
+    """fleet6: 6 tugs of radius 0.25 around the 2.2 x 0.8 barge, clearance 0.2 (any vertex numbering).
+
+    A feasible disc placement by hand: centres at the middles of the short sides, ``(+-1.35, 0)``, and four on
+    the long sides ``(+-x, +-0.65)`` tight against them. The point optimum (0.2 apart on the hull itself, the
+    old reference) is below it; the disc optimum is above it. Without the chain slide the programme misses it
+    for half the numberings (a tight chain round each end that contains no vertex).
+    """
+    hull = Hull.from_vertices(np.roll(BARGE, roll, axis=0))
+    rho, dmin = 0.25, 0.2
+    x = 1.35 - np.sqrt((dmin + 2 * rho) ** 2 - 0.65**2)
+    feasible = np.array([[1.35, 0.0], [-1.35, 0.0], [x, 0.65], [-x, 0.65], [x, -0.65], [-x, -0.65]])
+    d = np.hypot(*(feasible[:, None] - feasible[None]).transpose(2, 0, 1)) + np.eye(6) * 9
+    assert d.min() >= dmin + 2 * rho - 1e-12
+    assert (hull.distance(feasible) >= rho - 1e-12).all()
+    q_feasible = np.hypot(*feasible.T).sum()
+    disc = optimal_grasp(hull, 6, dmin, robot_radius=rho)
+    assert optimal_grasp(hull, 6, dmin).q < q_feasible <= disc.q
+    assert disc.q == pytest.approx(7.7786827775, abs=1e-9)
+    assert disc.exact and disc.min_spacing_m >= dmin + 2 * rho - 1e-12
+
+
+def test_negative_radius_is_an_error_naming_robot_radius() -> None:
+    with pytest.raises(ValueError, match="robot_radius"):
+        optimal_grasp(Hull.from_vertices(RECT), 4, 0.25, robot_radius=-0.1)

@@ -6,23 +6,39 @@ direction, only the moment arms discriminate. Its controller optimises the smoot
 computes what a central planner could achieve: ``N`` points on the hull boundary, pairwise at least
 ``dmin`` apart (Euclidean), maximising ``q``. A study reports the swarm's final ``q`` as a ratio of it.
 
-How the optimum is found (and why it is exact on the hulls we use):
+Disc robots (``robot_radius`` rho > 0): the swarm's ``q`` sums the *centres*, which touch the hull on its
+offset curve (edges shifted out by rho, circular arcs of radius rho round the vertices) and keep a centre
+spacing ``dmin + 2 rho``. :func:`optimal_grasp` then solves the same problem on that curve, each arc
+replaced by chords of at most pi/16 turning whose ends lie on the arc (:func:`offset_vertices`): the chords
+lie at most ``rho (1 - cos(pi/32)) = 4.8e-3 rho`` inside the arc, so a placement on the true curve moved in
+onto the chords, or back out, changes each point by at most that much (``q`` by at most ``N x`` it, pair
+distances by twice it). Measured: refining to pi/64 changes ``q*`` by < 3e-4 relative (fleet6, fleet10).
+
+How the optimum is found, and how far it is exact:
 
 * Along one edge ``|p(s)|`` is convex in the arc length ``s`` (distance from the origin to a point moving on a
-  line), so with every point kept on its edge the objective is convex and its maximum over the feasible set
-  lies on the set's boundary: each point either sits on a vertex or is *tight* (exactly ``dmin``) against a
-  neighbour. An optimum is therefore made of tight chains, each anchored at a hull vertex.
+  line), so a point with room on both sides sits on a vertex (the objective cannot have an interior
+  maximum on an edge); every other point is *tight* (exactly ``dmin``) against a neighbour.
 * The candidate set is every vertex plus every tight chain stepped out from every vertex in both directions
   (``N`` steps each way, crossing vertices as needed), plus a uniform grid along the perimeter as insurance.
 * On those candidates, sorted by arc length, a dynamic programme picks ``N`` of them with consecutive ones
   compatible (distance ``>= dmin``), one run per vertex as the forced first point (the cycle is cut there).
-  It assumes that the candidates within ``dmin`` of a point form one contiguous arc around it, which holds
-  when every interior angle is at least 90 degrees and ``dmin`` is small next to the edges (rectangles,
-  hexagons). The result is always checked on all pairs; if the assumption failed (acute vertices), a
-  repair-and-improve pass (coordinate ascent over the candidates, every pair checked) makes it feasible and
-  the result is flagged ``exact=False``.
+  Where the candidates within ``dmin`` of a point do not form one contiguous arc around it (acute vertices,
+  thin hulls), the programme only relaxes the constraints, so an answer that passes the all-pairs check
+  (``exact=True``) is optimal *on the candidates*; otherwise a repair-and-improve pass (coordinate ascent
+  over the candidates, every pair checked) makes it feasible and the result is flagged ``exact=False``.
+  The polygonised offset curve's many 169-degree vertices are no problem for contiguity.
+* The candidates are not always enough: a tight chain need not contain a vertex (round the end of a narrow
+  hull, ``a - b - c`` with ``b`` mid-side and ``a``, ``c`` on the long sides is a strict local maximum of the
+  slide, as ``sum |p|`` is not convex along a chain that turns a corner). For disc robots the programme's
+  answer is therefore polished by sliding each tight chain as one piece (:func:`_slide_chains`; it raised
+  ``q*`` by 0.02-0.2 % on fleet6/fleet10/fleet50 for some vertex numberings and makes the result independent
+  of the numbering there). ``robot_radius = 0`` keeps the original computation bit for bit (the paper
+  reproduction's ``q*``), without the slide. Neither is proved globally optimal; ``exact`` only says the
+  programme's answer was feasible.
 
-Tested against brute-force enumeration in ``tests/core/test_grasp.py``.
+Tested against brute-force enumeration in ``tests/core/test_grasp.py`` (points on polygons, and discs on the
+finely resolved offset curve, with the chord and grid errors bracketed).
 """
 
 from __future__ import annotations
@@ -39,6 +55,7 @@ if TYPE_CHECKING:
 __all__ = [
     "GraspOptimum",
     "max_transfer",
+    "offset_vertices",
     "smooth_max_transfer",
     "optimal_grasp",
     "optimal_grasp_vertices",
@@ -48,6 +65,7 @@ __all__ = [
 
 _GRID = 1024  # insurance grid points along the perimeter (the chain candidates carry the exactness)
 _REPAIR_CUTS = 24  # cycle cuts tried by the heuristic fallback (acute hulls only)
+_ARC_STEP_RAD = np.pi / 16  # chord turning on an offset curve's vertex arcs (8 chords per right angle)
 
 
 @dataclass(frozen=True, slots=True)
@@ -328,9 +346,99 @@ def _repair(dist: NDArray[np.float64], values: NDArray[np.float64], chosen: list
     return chosen
 
 
+def _slide_chains(vertices: NDArray[np.float64], s: NDArray[np.float64], spacing: float) -> NDArray[np.float64]:
+    """Improve a feasible placement by sliding each maximal tight chain along the boundary as one piece.
+
+    A tight chain (consecutive points exactly ``spacing`` apart) need not contain a vertex: round the end of
+    a narrow hull three points ``a - b - c`` with ``b`` on the short side and ``a``, ``c`` on the long sides can
+    be a strict local maximum of ``q`` along the slide (``sum |p|`` is not convex along it when the chain turns a
+    corner). The chain is re-stepped from its first point (:func:`_step`) over ``+-spacing`` (sampled, then
+    golden-section refined); a move is kept only if every pair stays ``>= spacing`` and the order is kept.
+    """
+    _, lengths, _ = _edges(vertices)
+    total = float(lengths.sum())
+    s = np.sort(np.mod(np.asarray(s, dtype=float), total))
+    n = len(s)
+    if n < 2:
+        return s
+
+    def place(first: float, k: int) -> list[float] | None:
+        chain = [float(np.mod(first, total))]
+        for _ in range(k - 1):
+            nxt = _step(vertices, chain[-1], spacing, 1)
+            if nxt is None:
+                return None
+            chain.append(nxt)
+        return chain
+
+    for _ in range(2 * n):
+        p = perimeter_points(vertices, s)
+        gap = np.hypot(*(np.roll(p, -1, axis=0) - p).T)
+        tight = gap <= spacing * (1.0 + 1e-9)
+        if tight.all():
+            break
+        improved = False
+        for a in np.flatnonzero(~np.roll(tight, 1)):  # a: first point of a run (not tight with its predecessor)
+            k = 1
+            while tight[(a + k - 1) % n]:
+                k += 1
+            if k < 2:
+                continue
+            members = (a + np.arange(k)) % n
+            others = np.setdiff1d(np.arange(n), members)
+            before, after = s[(a - 1) % n], s[(a + k) % n]
+            span = np.mod(after - before, total) if len(others) else total
+
+            def value(first: float) -> float:
+                chain = place(first, k)
+                if chain is None:
+                    return -np.inf
+                off = np.mod(np.asarray(chain) - before, total)
+                if len(others) and not (0.0 < off[0] and np.all(np.diff(off) > 0) and off[-1] < span):
+                    return -np.inf
+                q = perimeter_points(vertices, chain)
+                if len(others):
+                    rest = perimeter_points(vertices, s[others])
+                    if np.hypot(*(q[:, None] - rest[None]).transpose(2, 0, 1)).min() < spacing - 1e-12:
+                        return -np.inf
+                return float(np.hypot(q[:, 0], q[:, 1]).sum())
+
+            current = float(np.hypot(*p[members].T).sum())
+            grid = s[a] + np.linspace(-spacing, spacing, 81)
+            vals = np.array([value(x) for x in grid])
+            j = int(np.argmax(vals))
+            lo, hi = grid[max(j - 1, 0)], grid[min(j + 1, len(grid) - 1)]
+            best_x, best_v = grid[j], vals[j]
+            g = (np.sqrt(5.0) - 1.0) / 2.0
+            for _ in range(40):
+                x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+                v1, v2 = value(x1), value(x2)
+                for x, val in ((x1, v1), (x2, v2)):
+                    if val > best_v:
+                        best_x, best_v = x, val
+                if v1 >= v2:
+                    hi = x2
+                else:
+                    lo = x1
+            if best_v > current + 1e-12:
+                chain = place(best_x, k)
+                s = s.copy()
+                s[members] = chain
+                s = np.sort(s)
+                improved = True
+                break  # runs changed: recompute them
+        if not improved:
+            break
+    return s
+
+
 def optimal_grasp_vertices(vertices: ArrayLike, robots: int, dmin: float) -> GraspOptimum:
     """Central optimum for a convex polygon given by its vertices (in boundary order); see :func:`optimal_grasp`."""
-    v = np.asarray(vertices, dtype=float)
+    return _optimum(np.asarray(vertices, dtype=float), robots, dmin, slide=False)
+
+
+def _optimum(vertices: NDArray[np.float64], robots: int, dmin: float, *, slide: bool) -> GraspOptimum:
+    v = vertices
     if robots < 1:
         raise ValueError(f"robots: must be >= 1, got {robots}")
     if not dmin > 0:
@@ -362,27 +470,73 @@ def optimal_grasp_vertices(vertices: ArrayLike, robots: int, dmin: float) -> Gra
                 best_q, best = float(values[repaired].sum()), np.asarray(repaired, dtype=np.intp)
         chosen = best
     chosen = np.sort(chosen)
-    sub = dist[np.ix_(chosen, chosen)] + np.eye(len(chosen)) * 1e9
+    positions = pts[chosen]
+    if slide:
+        slid = perimeter_points(v, _slide_chains(v, s[chosen], dmin))
+        if np.hypot(*slid.T).sum() > values[chosen].sum() + 1e-12:
+            positions = slid
+    sub = np.hypot(*(positions[:, None] - positions[None]).transpose(2, 0, 1)) + np.eye(len(chosen)) * 1e9
     return GraspOptimum(
-        positions=pts[chosen],
-        q=float(values[chosen].sum()),
+        positions=positions,
+        q=float(np.hypot(positions[:, 0], positions[:, 1]).sum()),
         min_spacing_m=float(sub.min()) if len(chosen) > 1 else float("inf"),
         exact=exact,
     )
 
 
-def optimal_grasp(hull: Hull, robots: int, dmin: float) -> GraspOptimum:
-    """Centrally optimised placement of ``robots`` points on the hull boundary, pairwise ``>= dmin`` apart.
+def offset_vertices(vertices: ArrayLike, radius: float, arc_step_rad: float = _ARC_STEP_RAD) -> NDArray[np.float64]:
+    """The hull's offset curve at ``radius`` (where disc centres touching it lie), as a convex polygon.
+
+    Each edge is shifted out by ``radius`` along its normal; the circular arc of radius ``radius`` around each
+    vertex (turning by the exterior angle ``theta``) is replaced by ``ceil(theta / arc_step_rad)`` chords whose
+    ends lie on the arc. The chords lie inside the arc by at most ``radius (1 - cos(arc_step_rad / 2))``
+    (``radius x 4.8e-3`` at the default pi/16). ``radius = 0`` returns the vertices unchanged.
+
+    Args:
+        vertices: (V, 2) convex polygon, either orientation (returned counter-clockwise).
+        radius: offset distance [m], ``>= 0``.
+        arc_step_rad: largest turning of one chord [rad].
+    """
+    v = np.asarray(vertices, dtype=float)
+    if not radius >= 0:
+        raise ValueError(f"robot_radius: must be >= 0, got {radius}")
+    if radius == 0:
+        return v
+    area2 = float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
+    if area2 < 0:
+        v = v[::-1]
+    e = np.roll(v, -1, axis=0) - v
+    normal_angle = np.arctan2(-e[:, 0], e[:, 1])  # outward normal of edge k (counter-clockwise polygon)
+    points = []
+    for k in range(len(v)):
+        start = normal_angle[k - 1]
+        turn = float(np.mod(normal_angle[k] - start, 2 * np.pi))
+        segments = max(1, int(np.ceil(turn / arc_step_rad - 1e-9)))
+        phi = start + turn * np.arange(segments + 1) / segments
+        points.append(v[k] + radius * np.column_stack((np.cos(phi), np.sin(phi))))
+    return np.concatenate(points)
+
+
+def optimal_grasp(hull: Hull, robots: int, dmin: float, robot_radius: float = 0.0) -> GraspOptimum:
+    """Centrally optimised placement of ``robots`` disc centres around the hull, maximising ``sum |r_i|``.
+
+    The centres of discs of radius ``robot_radius`` touching the hull lie on its offset curve
+    (:func:`offset_vertices`) and keep a centre spacing ``dmin + 2 robot_radius`` (clearance ``dmin``): the
+    same placement the study's ``q`` measures (robot centres). ``robot_radius = 0`` is the paper's case,
+    points on the hull ``dmin`` apart (exactly the same computation as before the parameter existed).
 
     Args:
         hull: the convex hull (body frame, origin at the centre of mass).
         robots: number of points N.
-        dmin: minimum pairwise (Euclidean) spacing [m].
+        dmin: minimum pairwise clearance [m] (Euclidean spacing of the points when ``robot_radius = 0``).
+        robot_radius: radius of each robot disc [m] (``FieldParams.robot_radius``).
 
     Returns:
-        The placement and its max-transfer quality ``q``.
+        The placement (centres) and its max-transfer quality ``q``.
 
     Raises:
-        ValueError: ``robots`` < 1, ``dmin`` <= 0, or the points cannot fit on the perimeter.
+        ValueError: ``robots`` < 1, ``dmin`` <= 0, ``robot_radius`` < 0, or the points cannot fit.
     """
-    return optimal_grasp_vertices(hull.vertices, robots, dmin)
+    if robot_radius == 0:
+        return optimal_grasp_vertices(hull.vertices, robots, dmin)
+    return _optimum(offset_vertices(hull.vertices, robot_radius), robots, dmin + 2.0 * robot_radius, slide=True)
