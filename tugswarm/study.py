@@ -5,9 +5,15 @@ config's ``[kinematic]`` start region), all trials batched into one kinematic si
 (:func:`tugswarm.core.swarm.simulate`). Per law it reports: capture rate (fraction of robots attached at
 the horizon), collisions (trials with any collision event, and the events), the minimum pair distance,
 the time-to-grasp distribution over the trials that grasped (the others counted apart), and the final
-max-transfer ``q`` as a ratio of the central optimum for the same hull, robot count and ``dmin``
-(:func:`tugswarm.core.grasp.optimal_grasp`). With a speed limit it also reports time to grasp against the
-straight-line bound ``max_i distance-to-hull_i / vmax``.
+max-transfer ``q`` (of the robot centres) as a ratio of the central optimum for the same hull, robot count,
+``dmin`` and ``robot_radius`` (:func:`tugswarm.core.grasp.optimal_grasp`: centres on the hull's offset curve,
+``dmin + 2 robot_radius`` apart). Spacing: the smallest pair clearance (centre distance - 2 robot_radius)
+against the floor ``dmin - controller.spacing_tolerance_m`` (``spacing_violations``: trials below it). With a
+speed limit it also reports time to grasp against the straight-line bound
+``max_i (distance-to-hull_i - robot_radius - capture_tolerance) / vmax``.
+
+The text table (``min clr``, ``floor``, ``t/bound``: median [q10, q90], ``q/q*``: mean, median, min, q10)
+is a digest of the ``--json`` rows.
 
 This is an imperative shell: it reads the config, the clock (wall time) and prints.
 """
@@ -104,6 +110,11 @@ def summarise(law: str, result: SwarmResult, starts: np.ndarray, cfg: FleetConfi
         "min_pair_distance_per_trial": _quantiles(result.run_min_pair_distance),
         "final_min_spacing": _quantiles(final_d),
         "dmin": cfg.field.dmin,
+        "robot_radius": cfg.field.robot_radius,
+        "min_pair_clearance": float(result.run_min_pair_distance.min()) - 2.0 * cfg.field.robot_radius,
+        "spacing_floor_m": cfg.field.dmin - cfg.controller.spacing_tolerance_m,
+        "spacing_violations": int((result.run_min_pair_distance - 2.0 * cfg.field.robot_radius
+                                   < cfg.field.dmin - cfg.controller.spacing_tolerance_m).sum()),
         "time_to_grasp_s": {**_quantiles(grasped), "grasped": int(grasped.size), "never": int(trials - grasped.size)},
         "q_final": _quantiles(q_final),
         "q_optimum": q_opt,
@@ -174,18 +185,27 @@ def _fmt(x: float | None, spec: str = ".3f") -> str:
     return "-" if x is None else format(x, spec)
 
 
+def _spread(d: dict[str, Any] | None, spec: str) -> str:
+    """``median [q10, q90]`` of a quantile dict (``-`` when absent or empty)."""
+    if not d or d.get("median") is None:
+        return "-"
+    return f"{d['median']:{spec}} [{d['q10']:{spec}}, {d['q90']:{spec}}]"
+
+
 def _table(rows: list[dict[str, Any]]) -> str:
-    head = (f"{'law':<10} {'trials':>6} {'capture':>8} {'grasped':>8} {'collis.':>7} {'min d':>7} "
-            f"{'t_grasp med [q10,q90] s':>26} {'q/q* mean':>9} {'min':>6} {'q10':>6} {'wall s':>7}")
+    """The text report: one line per law, at most 130 columns (every number is also in ``--json``)."""
+    head = (f"{'law':<8} {'trials':>6} {'capture':>7} {'grasped':>7} {'coll':>5} {'min clr':>7} {'floor':>6} "
+            f"{'t_grasp s [q10,q90]':>18} {'t/bound [q10,q90]':>18} {'q/q*':>6} {'median':>6} {'min':>6} {'q10':>6} "
+            f"{'wall s':>7}")
     lines = [head]
     for r in rows:
-        t = r["time_to_grasp_s"]
         q = r["q_ratio"]
         lines.append(
-            f"{r['law']:<10} {r['trials']:>6} {r['capture_rate']:>8.3f} {r['all_attached_trials']:>8} "
-            f"{r['collisions']:>7} {r['min_pair_distance']:>7.3f} "
-            f"{_fmt(t['median'], '.1f'):>10} [{_fmt(t['q10'], '.1f')}, {_fmt(t['q90'], '.1f')}]".ljust(86)
-            + f" {q['mean']:>9.3f} {q['min']:>6.3f} {q['q10']:>6.3f} {r['wall_time_s']:>7.1f}"
+            f"{r['law']:<8} {r['trials']:>6} {r['capture_rate']:>7.4f} {r['all_attached_trials']:>7} "
+            f"{r['collisions']:>5} {r['min_pair_clearance']:>7.3f} {r['spacing_floor_m']:>6.3f} "
+            f"{_spread(r['time_to_grasp_s'], '.1f'):>18} {_spread(r.get('time_to_grasp_over_bound'), '.2f'):>18} "
+            f"{_fmt(q['mean']):>6} {_fmt(q['median']):>6} {_fmt(q['min']):>6} {_fmt(q['q10']):>6} "
+            f"{r['wall_time_s']:>7.1f}"
         )
     return "\n".join(lines)
 
