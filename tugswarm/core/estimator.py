@@ -47,7 +47,6 @@ _H_POS = np.eye(2, 6)
 _H_HEADING = np.zeros((2, 6))
 _H_HEADING[0, 4] = _H_HEADING[1, 5] = 1.0
 _H_YAW = _H_HEADING[:1]
-_H_CV = np.eye(4)
 
 
 @dataclass(frozen=True, slots=True)
@@ -296,19 +295,22 @@ class NeighbourTrack:
         self, params: EstimatorParams, t: float, position_m: np.ndarray, velocity_mps: np.ndarray, pos_cov_m2: np.ndarray
     ) -> None:
         self.params = params
-        R = self._R(pos_cov_m2)
+        R = self._R_matrix(*self._R(pos_cov_m2))
         x0 = np.array([position_m[0], position_m[1], velocity_mps[0], velocity_mps[1]], dtype=float)
         self.track = Track(CV_MODEL, x0, R, t, params)
 
-    def _R(self, pos_cov_m2: np.ndarray) -> np.ndarray:
-        # The reported covariance, symmetrised, plus the floor; velocity noise from the params. On
-        # Python floats into one array: this runs for every neighbour message.
+    def _R(self, pos_cov_m2: np.ndarray) -> tuple[tuple[float, float, float], float]:
+        # The reported position covariance, symmetrised, plus the floor, as (xx, xy, yy); the
+        # velocity variance from the params. On Python floats: this runs for every neighbour message.
         p = self.params
         (xx, xy), (yx, yy) = pos_cov_m2.tolist() if isinstance(pos_cov_m2, np.ndarray) else pos_cov_m2
-        floor, vel = p.min_pos_std_m**2, p.neighbour_vel_std_mps**2
-        off = 0.5 * (xy + yx)
-        return np.array([[0.5 * (xx + xx) + floor, off, 0.0, 0.0], [off, 0.5 * (yy + yy) + floor, 0.0, 0.0],
-                         [0.0, 0.0, vel, 0.0], [0.0, 0.0, 0.0, vel]])
+        floor = p.min_pos_std_m**2
+        return (0.5 * (xx + xx) + floor, 0.5 * (xy + yx), 0.5 * (yy + yy) + floor), p.neighbour_vel_std_mps**2
+
+    @staticmethod
+    def _R_matrix(r_pos: tuple[float, float, float], r_vel: float) -> np.ndarray:
+        xx, xy, yy = r_pos
+        return np.array([[xx, xy, 0.0, 0.0], [xy, yy, 0.0, 0.0], [0.0, 0.0, r_vel, 0.0], [0.0, 0.0, 0.0, r_vel]])
 
     @property
     def t(self) -> float:
@@ -321,9 +323,12 @@ class NeighbourTrack:
 
     def update(self, t: float, position_m: np.ndarray, velocity_mps: np.ndarray, pos_cov_m2: np.ndarray) -> Verdict:
         """Fuse the neighbour's state as published at its time ``t``."""
-        z = np.array([position_m[0], position_m[1], velocity_mps[0], velocity_mps[1]], dtype=float)
-        R = self._R(pos_cov_m2)
-        return self.track.update(t, z, _H_CV, R, reinit=lambda: (z.copy(), R.copy()), source="state")
+        # H = I: the closed-form update on floats (Track.update_full_cv; the same estimator as
+        # Track.update(t, z, eye(4), R), a quarter of the cost).
+        z = [float(position_m[0]), float(position_m[1]), float(velocity_mps[0]), float(velocity_mps[1])]
+        r_pos, r_vel = self._R(pos_cov_m2)
+        return self.track.update_full_cv(t, z, r_pos, r_vel, reinit=lambda: (np.array(z), self._R_matrix(r_pos, r_vel)),
+                                         source="state")
 
     def estimate(self, t: float) -> TrackEstimate:
         """The track predicted to ``t`` (constant velocity)."""

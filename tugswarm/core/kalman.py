@@ -49,10 +49,10 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
-import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter
 from scipy.special import chdtri
 
+from tugswarm.core.kalman_floats import cv_update, small_inverse
 from tugswarm.core.process_models import BARGE_MODEL, CV_MODEL, OWN_MODEL, Model
 
 __all__ = [
@@ -143,78 +143,6 @@ def _symmetric(P: np.ndarray) -> np.ndarray:
 def ekf_predict(x: np.ndarray, P: np.ndarray, fx: np.ndarray, F: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """EKF prediction given ``fx = f(x)`` and its Jacobian: ``x = f(x)``, ``P = F P F' + Q``."""
     return fx.copy(), _symmetric(F @ P @ F.T + Q)
-
-
-def _inv2(m: list) -> list | None:
-    (a, b), (c, d) = m
-    det = a * d - b * c
-    if not (det != 0.0 and math.isfinite(det)):  # an inf or NaN entry makes det inf or NaN
-        return None
-    r = 1.0 / det
-    return [[d * r, -b * r], [-c * r, a * r]]
-
-
-def _inv3(m: list) -> list | None:
-    # The adjugate over the determinant (cofactors expanded along the first row).
-    (a, b, c), (d, e, f), (g, h, i) = m
-    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
-    det = a * A + b * B + c * C
-    if not (det != 0.0 and math.isfinite(det)):
-        return None
-    r = 1.0 / det
-    return [[A * r, (c * h - b * i) * r, (b * f - c * e) * r],
-            [B * r, (a * i - c * g) * r, (c * d - a * f) * r],
-            [C * r, (b * g - a * h) * r, (a * e - b * d) * r]]
-
-
-def _inv4(m: list) -> list | None:
-    # Blockwise with 2x2 blocks [[A, B], [C, D]] and the Schur complement M = D - C A^-1 B: both are
-    # well conditioned for the symmetric positive definite S of a filter. A non-finite entry ends
-    # in a non-finite determinant of A or of M.
-    (a, b, c, d), (e, f, g, h), (i, j, k, l), (mm, n, o, p) = m
-    Ai = _inv2([[a, b], [e, f]])
-    if Ai is None:
-        return None
-    (w, x), (y, z) = Ai
-    u00, u01, u10, u11 = w * c + x * g, w * d + x * h, y * c + z * g, y * d + z * h  # A^-1 B
-    v00, v01, v10, v11 = i * w + j * y, i * x + j * z, mm * w + n * y, mm * x + n * z  # C A^-1
-    Mi = _inv2([[k - (i * u00 + j * u10), l - (i * u01 + j * u11)],
-                [o - (mm * u00 + n * u10), p - (mm * u01 + n * u11)]])
-    if Mi is None:
-        return None
-    (q00, q01), (q10, q11) = Mi
-    t00, t01 = -(u00 * q00 + u01 * q10), -(u00 * q01 + u01 * q11)  # top right: -A^-1 B M^-1
-    t10, t11 = -(u10 * q00 + u11 * q10), -(u10 * q01 + u11 * q11)
-    b00, b01 = -(q00 * v00 + q01 * v10), -(q00 * v01 + q01 * v11)  # bottom left: -M^-1 C A^-1
-    b10, b11 = -(q10 * v00 + q11 * v10), -(q10 * v01 + q11 * v11)
-    return [[w - (t00 * v00 + t01 * v10), x - (t00 * v01 + t01 * v11), t00, t01],  # A^-1 + A^-1 B M^-1 C A^-1
-            [y - (t10 * v00 + t11 * v10), z - (t10 * v01 + t11 * v11), t10, t11],
-            [b00, b01, q00, q01],
-            [b10, b11, q10, q11]]
-
-
-_CLOSED_FORM = {1: lambda m: [[1.0 / m[0][0]]] if m[0][0] != 0.0 and math.isfinite(m[0][0]) else None,
-                2: _inv2, 3: _inv3, 4: _inv4}
-
-
-def small_inverse(S: np.ndarray) -> np.ndarray:
-    """``S^-1`` of a small innovation covariance (a new array); what filterpy's `update` gets from scipy.
-
-    Up to 4x4 (every measurement in the core) in closed form on Python floats, larger with
-    `numpy.linalg.inv`. Measured (CPU, load 3): 2x2 4 us, 4x4 8 us, where `scipy.linalg.inv` and
-    `numpy.linalg.inv` take 9 us for any size; at load 12-20 scipy's took 60-90 us (its Python-level
-    checks suffer most from a thrashed cache). Agrees with scipy to round-off (tests). A non-finite or
-    singular ``S`` goes to `scipy.linalg.inv` itself, so it raises exactly what filterpy's `update`
-    raised (ValueError, LinAlgError).
-    """
-    inverse = _CLOSED_FORM.get(S.shape[0])
-    if inverse is not None:
-        out = inverse(S.tolist())
-        if out is not None:
-            return np.array(out)
-    elif np.isfinite(S).all():
-        return np.linalg.inv(S)
-    return scipy.linalg.inv(S)
 
 
 def ekf_update(
@@ -332,6 +260,17 @@ class Track:
         m = self.model
         return m.F(self.x, dt) @ self.x if m.linear else m.fx(self.x, dt)
 
+    def _refused(self, t: float, reinit: Callable[[], tuple[np.ndarray, np.ndarray]] | None, source: str) -> Verdict:
+        # A measurement beyond the gate: counted per source; too many in a row restart the track.
+        self.rejects[source] = self.rejects.get(source, 0) + 1
+        if reinit is not None and self.rejects[source] >= self.params.reinit_after_rejects:
+            x0, P0 = reinit()
+            self._set(x0.copy(), _symmetric(P0))
+            self.t = t
+            self.rejects = {}
+            return Verdict.RESET
+        return Verdict.GATED
+
     def update(
         self,
         t: float,
@@ -384,14 +323,7 @@ class Track:
         ekf._log_likelihood = ekf._likelihood = ekf._mahalanobis = None  # filterpy: recompute from y, S
         self.last_d2 = float(y @ SI @ y)
         if not (self.last_d2 <= gate_threshold(len(z), self.params.gate_probability)):
-            self.rejects[source] = self.rejects.get(source, 0) + 1
-            if reinit is not None and self.rejects[source] >= self.params.reinit_after_rejects:
-                x0, P0 = reinit()
-                self._set(x0.copy(), _symmetric(P0))
-                self.t = t
-                self.rejects = {}
-                return Verdict.RESET
-            return Verdict.GATED
+            return self._refused(t, reinit, source)
         K = PHT @ SI
         I_KH = _EYE[self.model.dim] - K @ Hm
         P_post = I_KH @ P_pred @ I_KH.T + K @ R @ K.T  # P = (I-KH)P(I-KH)' + KRK' (filterpy's order)
@@ -401,3 +333,46 @@ class Track:
         self._set(x_pred + K @ y, _symmetric(P_post))
         ekf.x_post, ekf.P_post = ekf.x, ekf.P  # filterpy copies; nothing here mutates them in place
         return Verdict.ACCEPTED
+
+    def update_full_cv(
+        self,
+        t: float,
+        z: list[float],
+        r_pos: tuple[float, float, float],
+        r_vel: float,
+        reinit: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None,
+        source: str = "z",
+    ) -> Verdict:
+        """`update` of a `CV_MODEL` track measured in full (``H = I``), on Python floats.
+
+        The same gate, verdicts, reject counting and restart as ``update(t, z, eye(4), R, ...)``
+        with ``R = [[Rpos, 0], [0, r_vel I]]``, by `tugswarm.core.kalman_floats.cv_update` (equal
+        to round-off, a quarter of the cost: this is every neighbour message). Only ``x``, ``P``
+        and `last_d2` are kept: the filterpy EKF's diagnostics (``y``, ``S``, ``K``, priors) are
+        left as the last `update` set them. A singular or non-finite ``S`` goes through `update`
+        itself, so it raises what filterpy's `update` raised.
+
+        Args:
+            z: ``[x, y, vx, vy]`` measured at ``t``.
+            r_pos: its position covariance ``(xx, xy, yy)``; ``r_vel``: each velocity's variance.
+        """
+        if self.model is not CV_MODEL:
+            raise ValueError(f"update_full_cv: needs a {CV_MODEL.name!r} track, got {self.model.name!r}")
+        if t < self.t:
+            return Verdict.OUT_OF_ORDER
+        if reinit is None or self.finite:  # else corrupted: update restarts it
+            ekf = self.ekf
+            gate = gate_threshold(4, self.params.gate_probability)
+            out = cv_update(ekf.x.tolist(), ekf.P.tolist(), t - self.t, self.params.neighbour_accel_psd, z,
+                            r_pos, r_vel, gate)
+            if out is not None:
+                self.last_d2, x, P = out
+                if x is None:
+                    return self._refused(t, reinit, source)
+                self.rejects[source] = 0
+                self.t = max(self.t, t)
+                ekf.x, ekf.P = np.array(x), np.array(P)
+                return Verdict.ACCEPTED
+        (rxx, rxy, ryy) = r_pos
+        R = np.array([[rxx, rxy, 0.0, 0.0], [rxy, ryy, 0.0, 0.0], [0.0, 0.0, r_vel, 0.0], [0.0, 0.0, 0.0, r_vel]])
+        return self.update(t, np.array(z), _EYE[4], R, reinit=reinit, source=source)
