@@ -11,7 +11,11 @@
    --lockstep`` does) and without. Baseline from the same run: the SITL alone (`sitl.sim.Sim` stepped
    unpaced, no cores, no codecs), so the ratio says what the fleet's cores, codecs and logs cost.
 
-Run: ``python bench/bench_launch.py [--demo-runs 3] [--windows 3] [--window-s 2] [--skip-demo]``.
+3. **Replay speed** (``--replay RUN_DIR``, e.g. a run of step 1): `tugswarm.replay.replay_log` of every
+   tug's mission log, median of ``--windows`` repeats: logged sim seconds per wall second and records per
+   second; baseline from the same run: `MissionLogReader` reading the same file (no core, no codecs).
+
+Run: ``python bench/bench_launch.py [--demo-runs 3] [--windows 3] [--window-s 2] [--skip-demo] [--replay RUN_DIR]``.
 The machine is shared: quote the medians and the load average printed with them.
 """
 
@@ -149,6 +153,30 @@ def bench_lockstep(windows: int, window_s: float, sizes: list[int]) -> None:
               flush=True)
 
 
+def bench_replay(run_dir: Path, repeats: int) -> None:
+    from tugswarm.record import MissionLogReader
+    from tugswarm.replay import find_logs, replay_log
+
+    logs = find_logs(run_dir)
+    print(f"replay of {run_dir} ({len(logs)} mission logs), median of {repeats}:")
+    for log in logs:
+        walls, reads = [], []
+        result = None
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            sum(1 for _ in MissionLogReader(log).records())
+            reads.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            result = replay_log(log)
+            walls.append(time.perf_counter() - t0)
+        assert result is not None
+        span = (result.t_last or 0.0) - (result.t_first or 0.0)
+        w, r = statistics.median(walls), statistics.median(reads)
+        print(f"  {result.tug_id}: {'identical' if result.identical else 'DIVERGED'}, {result.records} records over "
+              f"{span:.1f} sim s: replay {w:.2f} s wall = {span / w:.1f} sim s per wall s, {result.records / w:.0f} "
+              f"records/s; read alone {r:.2f} s (replay / read {w / r:.1f})", flush=True)
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--demo-runs", type=int, default=3)
@@ -157,12 +185,15 @@ def main() -> int:
     p.add_argument("--sizes", default="6,20,50", help="lock-step fleet sizes (6, 20, 50)")
     p.add_argument("--skip-demo", action="store_true")
     p.add_argument("--skip-lockstep", action="store_true")
+    p.add_argument("--replay", default=None, metavar="RUN_DIR", help="also time tugswarm replay of this run")
     args = p.parse_args()
     print(f"load average at start: {' '.join(f'{x:.1f}' for x in os.getloadavg())} ({os.cpu_count()} CPUs)")
     if not args.skip_demo:
         bench_demo(args.demo_runs)
     if not args.skip_lockstep:
         bench_lockstep(args.windows, args.window_s, [int(x) for x in args.sizes.split(",")])
+    if args.replay:
+        bench_replay(Path(args.replay), args.windows)
     print(f"load average at end: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
     return 0
 

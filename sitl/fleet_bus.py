@@ -8,6 +8,11 @@ IMPURE (a zenoh session). Publishes, on the fleet's key space (docs/architecture
   at ``truth_hz`` of sim time, for live status and end-to-end tests;
 - a liveliness token ``tugswarm/<fleet>/alive/sitl/sitl``.
 
+With ``gate`` (a `tugswarm.fleet.pacing.ProgressGate`) it also listens to the fleet's progress: every
+tug's state and status and the barge bridge's pose and status carry the sim time of the tick that
+made them, and `may_step` (the server's gate) says whether the world may step past the slowest of
+them by no more than the gate's lag; a liveliness token that goes away stops the wait for its owner.
+
 The session follows the fleet's topology (`tugswarm.zenoh_plan`, role ``sitl``): multicast scouting
 off, explicit endpoints. `incident_record` is the full incident list for a file at exit.
 """
@@ -18,6 +23,7 @@ import math
 from typing import Any
 
 from tugswarm.codec import payloads
+from tugswarm.codec.errors import DecodeError
 from tugswarm.core.messages import SimClock, SitlTruth, TruthTug
 from tugswarm.transport.zenoh_bus import ZenohBus
 from tugswarm.zenoh_plan import plan
@@ -32,7 +38,8 @@ class FleetBus:
         zenoh.ZError: the session cannot be opened (a port in use, no router in a star).
     """
 
-    def __init__(self, config: Any, sim: Any, *, truth_hz: float = 5.0, retry_s: float = 10.0) -> None:
+    def __init__(self, config: Any, sim: Any, *, truth_hz: float = 5.0, retry_s: float = 10.0,
+                 gate: Any = None, wall: Any = None) -> None:
         p = plan(config, "sitl")
         self.sim = sim
         self.ids = [t.id for t in config.tugs]
@@ -47,6 +54,47 @@ class FleetBus:
         self._truth_period = 1.0 / truth_hz
         self._next_truth = -math.inf
         self._seq = {"clock": 0, "truth": 0}
+        self.gate = gate
+        self._wall = wall
+        self._progress_kinds: dict[str, tuple[str, str, bool]] = {}  # key -> (kind, source, joins)
+        if gate is not None:
+            import time
+
+            self._wall = wall or time.monotonic
+            from tugswarm.barge_bridge import barge_status_key
+
+            fleet = self.fleet
+            for tug_id in self.ids:
+                self._progress_kinds[payloads.tug_state_key(fleet, tug_id)] = ("tug-state", f"tug/{tug_id}", True)
+                self._progress_kinds[payloads.tug_status_key(fleet, tug_id)] = ("tug-status", f"tug/{tug_id}", False)
+            self._progress_kinds[payloads.barge_pose_key(fleet)] = ("barge-pose", "barge", True)
+            self._progress_kinds[barge_status_key(fleet)] = ("tug-status", "barge", False)
+            self.bus.subscribe(payloads.tug_key_pattern(fleet, "*"), capacity=max(256, 64 * len(self.ids)))
+            self.bus.subscribe(payloads.barge_pose_key(fleet), capacity=256)
+            self.bus.subscribe(barge_status_key(fleet), capacity=64)
+            self.bus.watch(payloads.alive_pattern(fleet, "*"))
+            self.bad_progress = 0
+            """Progress samples that did not decode."""
+
+    def may_step(self, sim_t: float) -> bool:
+        """The server's gate: take the fleet's progress, then may the world step from ``sim_t``?"""
+        gate, wall_t = self.gate, self._wall()
+        for s in self.bus.poll():
+            known = self._progress_kinds.get(s.key)
+            if known is None:
+                continue
+            try:
+                msg = payloads.decode(known[0], s.payload)
+            except DecodeError:
+                self.bad_progress += 1
+                continue
+            gate.progress(known[1], float(msg.t), wall_t, join=known[2])
+        for p in self.bus.poll_presence():
+            parsed = payloads.parse_alive_key(p.key)
+            if parsed is not None and not p.alive:
+                role, node = parsed[1], parsed[2]
+                gate.gone(f"tug/{node}" if role == "tug" else role)
+        return gate.may_step(sim_t, wall_t)
 
     def on_clock(self, sim_t: float, speed: float) -> None:
         """The server's clock hook: publish the clock, and the truth when due."""

@@ -9,13 +9,22 @@ udpout:127.0.0.1:PORT``) and QGroundControl (a UDP link to that host and port) c
 The loop: drain every socket (non-blocking), one physics step, send what the vehicles produced (after
 each autopilot loop), then wait for the wall clock. ``speed`` is sim seconds per wall second; 0 runs as
 fast as the CPU allows. Sim time never depends on the wall clock: a slow machine runs slower than
-real time (reported as ``lag`` in the status line), it does not skip physics.
+real time (reported as ``lag`` in the status line), it does not skip physics. A server that fell
+behind its schedule catches up unpaced; with ``max_debt_s`` by at most that much wall time (a fleet's
+SITL: a burst of unpaced steps would starve the processes that follow its clock, and ``speed``
+stays an upper bound); the rest is dropped from the schedule.
+
+An optional ``gate(sim_t) -> bool`` (a fleet's conservative time sync, `sitl.fleet_bus.FleetBus.
+may_step`) can hold the world before a step: the sockets are still drained, ``on_pause(sim_t, 0)``
+announces the pause (and is repeated every ``pause_repeat_s`` of wall time), ``on_pause(sim_t,
+speed)`` the resumption, and the wall schedule restarts from the resumption (no catch-up burst).
 
 SIGINT and SIGTERM stop the loop; sockets are closed and per-vehicle counters printed.
 """
 
 from __future__ import annotations
 
+import math
 import selectors
 import signal
 import socket
@@ -56,7 +65,9 @@ class Server:
 
     def __init__(self, sim: Sim, endpoints: list[Endpoint], speed: float = 1.0,
                  on_clock: Callable[[float, float], None] | None = None, clock_hz: float = 10.0,
-                 out: TextIO = sys.stdout) -> None:
+                 out: TextIO = sys.stdout, gate: Callable[[float], bool] | None = None,
+                 on_pause: Callable[[float, float], None] | None = None, max_debt_s: float = math.inf,
+                 pause_repeat_s: float = 0.25) -> None:
         if len(endpoints) != len(sim.vehicles):
             raise ValueError(f"endpoints: need {len(sim.vehicles)}, got {len(endpoints)}")
         if speed < 0:
@@ -67,6 +78,10 @@ class Server:
         self.on_clock = on_clock
         self.clock_period_s = 1.0 / clock_hz
         self.out = out
+        self.gate, self.on_pause = gate, on_pause
+        self.max_debt_s, self.pause_repeat_s = max_debt_s, pause_repeat_s
+        self.paused_wall_s = 0.0
+        """Wall time spent held by the gate [s]."""
         self.stopping = False
         self.socks: list[socket.socket] = []
         self._selector = selectors.DefaultSelector()
@@ -127,12 +142,30 @@ class Server:
     def run(self, duration_s: float | None = None, status_every_s: float = 0.0) -> None:
         """Run until stopped (or for ``duration_s`` of sim time)."""
         sim = self.sim
-        wall0 = time.monotonic()
-        sim0 = sim.t
+        wall0 = wall_start = time.monotonic()
+        sim0 = sim_start = sim.t
         next_clock = sim.t
         next_status = sim.t + status_every_s if status_every_s > 0 else float("inf")
-        while not self.stopping and (duration_s is None or sim.t - sim0 < duration_s - 1e-9):
+        pause_since: float | None = None
+        next_announce = 0.0
+        while not self.stopping and (duration_s is None or sim.t - sim_start < duration_s - 1e-9):
             self._drain()
+            if self.gate is not None and not self.gate(sim.t):
+                now = time.monotonic()
+                if pause_since is None:
+                    pause_since, next_announce = now, now
+                if self.on_pause is not None and now >= next_announce:
+                    self.on_pause(sim.t, 0.0)
+                    next_announce = now + self.pause_repeat_s
+                self._selector.select(0.001)  # a packet or 1 ms, then ask again
+                continue
+            if pause_since is not None:
+                now = time.monotonic()
+                self.paused_wall_s += now - pause_since
+                pause_since = None
+                wall0, sim0 = now, sim.t  # the schedule restarts here
+                if self.on_pause is not None:
+                    self.on_pause(sim.t, self.speed)
             loop_step = sim.is_loop_step
             sim.step()
             if loop_step:
@@ -141,8 +174,10 @@ class Server:
                 self.on_clock(sim.t, self.speed)
                 next_clock += self.clock_period_s
             if sim.t >= next_status:
-                lag = (time.monotonic() - wall0) - (sim.t - sim0) / self.speed if self.speed else 0.0
-                print(f"t={sim.t:8.1f} s  lag={max(lag, 0.0):6.2f} s", file=self.out, flush=True)
+                elapsed = time.monotonic() - wall_start
+                lag = elapsed - (sim.t - sim_start) / self.speed if self.speed else 0.0
+                print(f"t={sim.t:8.1f} s  lag={max(lag, 0.0):6.2f} s  held {self.paused_wall_s:6.2f} s  "
+                      f"speed {(sim.t - sim_start) / max(elapsed, 1e-9):5.2f}x", file=self.out, flush=True)
                 next_status += status_every_s
             if self.speed > 0:
                 # packets that arrive meanwhile wait in the socket buffer for the next step's drain
@@ -150,6 +185,8 @@ class Server:
                 wait = wall0 + (sim.t - sim0) / self.speed - time.monotonic()
                 if wait > 0:
                     time.sleep(wait)
+                elif wait < -self.max_debt_s:
+                    wall0 -= wait + self.max_debt_s  # forget the debt beyond max_debt_s
 
     def counters_report(self) -> str:
         lines = []

@@ -13,7 +13,7 @@ import time
 import zenoh
 
 from tugswarm.codec import payloads
-from tugswarm.transport.clock import Clock, MonotonicClock, SimClockFollower
+from tugswarm.transport.clock import FLEET_MAX_AHEAD_S, Clock, MonotonicClock, SimClockFollower
 from tugswarm.transport.zenoh_bus import RadioModel, ZenohBus, make_zenoh_config
 from tugswarm.zenoh_plan import SessionPlan
 
@@ -164,7 +164,7 @@ def make_clock(kind: str) -> Clock:
     if kind == "wall":
         return WallClock()
     if kind == "sim":
-        return SimClockFollower(holdover_s=1.0)
+        return SimClockFollower(holdover_s=1.0, max_ahead_s=FLEET_MAX_AHEAD_S)
     raise ValueError(f"clock: must be one of {', '.join(CLOCKS)}, got {kind!r}")
 
 

@@ -131,6 +131,11 @@ def test_a_three_tug_launch_reaches_grasp_and_leaves_nothing_behind(tmp_path: Pa
     assert summary["time_to_grasp_s"] is not None and summary["time_to_grasp_s"] > 0
     assert all(p is not None for p in summary["attach_points_m"].values())
     assert summary["all_hold"]
+    # conservative time sync: the SITL waited for late daemons instead of letting their inputs go stale
+    pacing = read_json(run / "sitl" / "pacing.json")
+    assert pacing["max_lag_s"] == 0.3 and 0 < pacing["sim_per_wall"] <= SPEED * 1.05
+    assert summary["run"]["pacing"]["stalls"] == pacing["stalls"]
+    assert summary["failsafes"] == 0, summary["failsafes_by_tug"]
     assert f"run directory: {run}" in log and "GRASP in" in log
     for name in ("config.toml", "launch.json", "statuses.jsonl", "sitl/truth.csv", "sitl/incidents.json",
                  "figures/trajectories.png", "figures/phi_q.png", "figures/separation.png", "barge/telemetry.tlog"):

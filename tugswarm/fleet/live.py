@@ -44,6 +44,7 @@ class LaunchError(RuntimeError):
 
 
 _HOLD_WAIT_S = 3.0
+_STANDSTILL_S = 30.0
 
 
 class LiveLaunch:
@@ -84,10 +85,10 @@ class LiveLaunch:
         from tugswarm import zenoh_plan
         from tugswarm.barge_bridge import barge_status_key
         from tugswarm.shell import open_bus
-        from tugswarm.transport.clock import MonotonicClock, SimClockFollower
+        from tugswarm.transport.clock import FLEET_MAX_AHEAD_S, MonotonicClock, SimClockFollower
 
         fleet = self.cfg.fleet.name
-        self.clock = SimClockFollower(holdover_s=1.0) if self.sim else MonotonicClock()
+        self.clock = SimClockFollower(holdover_s=1.0, max_ahead_s=FLEET_MAX_AHEAD_S) if self.sim else MonotonicClock()
         # the bus stamps samples with a wall clock (the monitor is fed fleet time by `_drain`), so
         # draining works before the first sim clock message
         self.bus = bus = open_bus(zenoh_plan.plan(self.cfg, "launcher"), self.stop, clock=MonotonicClock(), retry_s=30.0)
@@ -143,7 +144,10 @@ class LiveLaunch:
         wall0 = time.monotonic()
         reason, start_t, end_t = "timeout", None, None
         timeout = cfg.run.timeout_s
-        wall_limit = wall0 + self.startup_s + 2.0 * timeout / (self.speed if self.sim else 1.0)
+        # --speed is an upper bound (the SITL waits for late daemons), so the guard assumes real time at
+        # worst; a sim clock that stops altogether is caught sooner by the stand-still guard below
+        wall_limit = wall0 + self.startup_s + 2.0 * timeout / (min(self.speed, 1.0) if self.sim else 1.0)
+        last_sim, last_move = None, time.monotonic()
         try:
             self.sup.start()
             self._open_bus()
@@ -181,6 +185,11 @@ class LiveLaunch:
                 if time.monotonic() >= wall_limit:
                     self.say(f"wall-clock limit reached ({wall_limit - wall0:.0f} s): the sim is far behind")
                     break
+                if sim_t != last_sim:
+                    last_sim, last_move = sim_t, time.monotonic()
+                elif sim_t is not None and time.monotonic() - last_move > _STANDSTILL_S:
+                    self.say(f"the sim clock has not moved for {_STANDSTILL_S:g} s of wall time: ending the launch")
+                    break
                 if self.stop:
                     reason = "interrupted"
                     break
@@ -200,7 +209,11 @@ class LiveLaunch:
         final_t = self._sim_time()
         rundir.write_statuses(self.run_dir, self.monitor.statuses)
         restarts = {c.spec.name: c.restarts for c in self.sup.children if c.restarts}
-        return {"mode": "live", "speed": self.speed, "reason": reason, "start_t_s": start_t, "end_t_s": end_t,
+        pacing_path = self.run_dir / "sitl" / "pacing.json"  # the SITL node's: speed achieved, waits for daemons
+        pacing = rundir.read_json(pacing_path) if pacing_path.exists() else None
+        if pacing is not None:
+            pacing = {k: pacing.get(k) for k in ("sim_per_wall", "stalls", "held_wall_s", "stalls_by_source")}
+        return {"mode": "live", "speed": self.speed, "pacing": pacing, "reason": reason, "start_t_s": start_t, "end_t_s": end_t,
                 "final_t_s": final_t, "wall_time_s": round(time.monotonic() - wall0, 3), "restarts": restarts,
                 "events": self.events, "killed": killed, "ports_left_bound": [str(p) for p in left],
                 "pids": self.sup.pids(), "exits": {c.spec.name: c.statuses for c in self.sup.children}}

@@ -9,7 +9,12 @@ plus the run directory's ground truth, which only the process holding the world 
   of sim time, for the launcher's live status and its grasp check (both through `FleetBus`, whose
   session is the ``sitl`` role of `tugswarm.zenoh_plan`);
 - the run directory's **ground truth files** (`tugswarm.fleet.truth`): ``RUN_DIR/sitl/truth.csv``
-  at 10 Hz, and on exit ``incidents.json`` and ``final.json`` (each autopilot's last mode).
+  at 10 Hz, and on exit ``incidents.json`` and ``final.json`` (each autopilot's last mode);
+- **conservative time sync** (`tugswarm.fleet.pacing.ProgressGate`, ``--max-lag``): the world does
+  not step more than ``--max-lag`` sim seconds past the slowest daemon's last published tick (tug
+  states and statuses, the bridge's pose and status), so ``--speed X`` is an upper bound and a late
+  daemon holds the sim instead of falling behind it; ``RUN_DIR/sitl/pacing.json`` says how often and
+  how long it held, and for whom. ``--max-lag 0`` turns it off (free-running pacing).
 
 `truth_message` builds the same `SitlTruth` for the lock-step engine (no zenoh there).
 SIGINT / SIGTERM end it; the files are finished on every exit path. Exit status 0, or 2 on a configuration or port error.
@@ -18,21 +23,29 @@ SIGINT / SIGTERM end it; the files are finished on every exit path. Exit status 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from tugswarm.config import ConfigError, load_config
 from tugswarm.core.messages import SitlTruth, TruthTug
 from tugswarm.fleet.truth import TruthRecorder
 
-__all__ = ["main", "truth_message", "TRUTH_PUBLISH_HZ", "CLOCK_WALL_HZ"]
+__all__ = ["main", "truth_message", "TRUTH_PUBLISH_HZ", "CLOCK_WALL_HZ", "MAX_LAG_S", "MAX_DEBT_S", "DROP_AFTER_S"]
 
 TRUTH_PUBLISH_HZ = 2.0
 """`SitlTruth` messages per second of sim time."""
 CLOCK_WALL_HZ = 20.0
 """`SimClock` messages per wall second (at least 10 per sim second)."""
+MAX_LAG_S = 0.3
+"""Default ``--max-lag``: sim seconds the world may run past the slowest daemon (10 Hz states + delivery)."""
+MAX_DEBT_S = 0.1
+"""Wall seconds of schedule a late SITL may make up by running unpaced (``--speed`` stays an upper bound)."""
+DROP_AFTER_S = 1.0
+"""Default ``--drop-after``: wall seconds of silence after which a daemon is no longer waited for."""
 
 
 def truth_message(world: Any, tug_ids: Sequence[str], seq: int) -> SitlTruth:
@@ -68,6 +81,24 @@ class _Hook:
             self.bus.on_clock(sim_t, speed)
 
 
+def _write_json(path: Path, record: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(record, indent=1) + "\n")
+
+
+def _pacing_record(bus: Any, server: Any, args: Any, start: tuple[float, float] | None) -> dict[str, Any]:
+    """What the pacing did: the speed achieved, and the conservative sync's waits (JSON-ready)."""
+    wall_s = time.monotonic() - start[0] if start else 0.0
+    sim_s = server.sim.t - start[1] if start else 0.0
+    gate = getattr(bus, "gate", None) if bus is not None else None
+    stats = gate.stats(time.monotonic()) if gate is not None else None
+    return {"speed": args.speed, "max_lag_s": args.max_lag if gate is not None else None,
+            "drop_after_s": args.drop_after if gate is not None else None, "wall_s": round(wall_s, 3),
+            "sim_s": round(sim_s, 3), "sim_per_wall": round(sim_s / wall_s, 4) if wall_s > 0 else 0.0,
+            "stalls": stats.stalls if stats else 0, "held_wall_s": round(server.paused_wall_s, 3),
+            "dropped": stats.dropped if stats else 0, "stalls_by_source": stats.by_source if stats else {}}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tugswarm.fleet.sitl_node", description=__doc__.splitlines()[0])
     parser.add_argument("config", help="fleet TOML (the run directory's resolved config)")
@@ -75,9 +106,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speed", type=float, default=1.0, help="sim seconds per wall second (> 0)")
     parser.add_argument("--seed", type=int, default=None, help="override fleet.seed")
     parser.add_argument("--status", type=float, default=0.0, metavar="S", help="print sim time every S sim seconds")
+    parser.add_argument("--max-lag", type=float, default=MAX_LAG_S, metavar="S",
+                        help=f"sim seconds the world may run past the slowest daemon (default {MAX_LAG_S:g}; 0 = off)")
+    parser.add_argument("--drop-after", type=float, default=DROP_AFTER_S, metavar="S",
+                        help=f"stop waiting for a daemon silent this many wall seconds (default {DROP_AFTER_S:g})")
     args = parser.parse_args(argv)
     if not args.speed > 0:
         parser.error("--speed: must be > 0 (the fleet follows this clock)")
+    if args.max_lag < 0 or not args.drop_after > 0:
+        parser.error("--max-lag: must be >= 0; --drop-after: must be > 0")
     from sitl.server import Endpoint, Server
     from sitl.sim import Sim, SimOptions
 
@@ -92,29 +129,41 @@ def main(argv: list[str] | None = None) -> int:
     sysids = [t.sysid for t in cfg.tugs] + [cfg.barge.sysid]
     endpoints = [Endpoint(i, names[i], sysids[i], cfg.sitl.host, cfg.sitl.port(i)) for i in range(len(names))]
     try:
-        server = Server(sim, endpoints, speed=args.speed, clock_hz=1.0 / sim.world.dt)
+        server = Server(sim, endpoints, speed=args.speed, clock_hz=1.0 / sim.world.dt, max_debt_s=MAX_DEBT_S)
     except OSError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     server.install_signal_handlers()
     recorder = TruthRecorder(args.run_dir, names[:-1], sim.world.dt)
-    bus = None
+    bus, wall0 = None, None
     try:
         from sitl.fleet_bus import FleetBus
 
+        gate = None
+        if args.max_lag > 0:
+            from tugswarm.fleet.pacing import ProgressGate
+
+            gate = ProgressGate(max_lag_s=args.max_lag, drop_after_s=args.drop_after)
         try:
-            bus = FleetBus(cfg, sim, truth_hz=TRUTH_PUBLISH_HZ)
+            bus = FleetBus(cfg, sim, truth_hz=TRUTH_PUBLISH_HZ, gate=gate)
         except Exception as err:  # zenoh.ZError: a port in use, or no router to connect to
             print(f"error: zenoh: {err}", file=sys.stderr)
             return 2
         hook = _Hook(sim, bus, recorder, args.speed)
         server.on_clock = hook
+        if gate is not None:
+            server.gate, server.on_pause = bus.may_step, bus.on_clock
         server.print_banner()
+        wall0 = (time.monotonic(), sim.t)
         hook(sim.t, args.speed)  # time zero on the bus, and the first truth row, at once
         server.run(status_every_s=args.status)
     finally:
         recorder.finish(sim.world, sim.autopilots[:-1])
-        print(f"stopped at sim t={sim.t:.2f} s\n{server.counters_report()}", flush=True)
+        pacing = _pacing_record(bus, server, args, wall0)
+        _write_json(Path(args.run_dir) / "sitl" / "pacing.json", pacing)
+        print(f"stopped at sim t={sim.t:.2f} s ({pacing['sim_per_wall']:.2f} sim s per wall s; held "
+              f"{pacing['held_wall_s']:.1f} s in {pacing['stalls']} waits for late daemons)\n{server.counters_report()}",
+              flush=True)
         server.close()
         if bus is not None:
             bus.close()

@@ -150,7 +150,7 @@ def summarise(config: Any, truth: Truth | None, incidents: list[dict[str, Any]],
     out["final_modes"] = modes
     out["all_hold"] = bool(ids) and all(m == "HOLD" for m in modes.values())
     out["sim_time_s"] = _r((final or {}).get("t", launch.get("final_t_s")), 3)
-    out["run"] = {k: launch[k] for k in ("mode", "speed", "wall_time_s", "exit_status", "restarts", "run_dir")
+    out["run"] = {k: launch[k] for k in ("mode", "speed", "wall_time_s", "exit_status", "restarts", "pacing", "run_dir")
                   if k in launch}
     return out
 

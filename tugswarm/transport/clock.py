@@ -7,6 +7,9 @@
   published speed factor, so a daemon can tick at 10 Hz of *sim* time while the SITL publishes the
   clock at a lower rate. ``now()`` never goes backwards; after ``holdover_s`` of wall time without a
   clock message it stops advancing (a dead simulator freezes time rather than letting it run on).
+  With ``max_ahead_s`` it also never runs more than that many *sim* seconds past the last message:
+  a simulator that is held (a fleet's conservative time sync, `tugswarm.fleet.pacing`) or slower
+  than it announced is then not overtaken by its followers, whatever the wall clock does.
 
 The core never sees a clock: the shell calls ``now()`` and passes ``t`` in.
 """
@@ -22,7 +25,10 @@ from tugswarm.codec import payloads
 from tugswarm.codec.errors import DecodeError
 from tugswarm.core.messages import SimClock
 
-__all__ = ["Clock", "MonotonicClock", "SimClockFollower", "ClockNotReady"]
+__all__ = ["Clock", "MonotonicClock", "SimClockFollower", "ClockNotReady", "FLEET_MAX_AHEAD_S"]
+
+FLEET_MAX_AHEAD_S = 0.25
+"""`SimClockFollower.max_ahead_s` for a fleet's processes (the SITL node publishes >= 10 clocks per sim s)."""
 
 
 class Clock(Protocol):
@@ -63,13 +69,20 @@ class SimClockFollower:
     Args:
         holdover_s: wall seconds after the last message during which time is extrapolated; after
             that it stands still until the next message.
+        max_ahead_s: sim seconds past the last message beyond which time stands still (None: only
+            the holdover bounds it). A fleet's SITL publishes at least 10 clock messages per sim
+            second, so 0.25 s tolerates one late message without a stand-still.
         wall: the wall clock used for extrapolation (injectable for tests).
     """
 
-    def __init__(self, *, holdover_s: float = 1.0, wall: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, *, holdover_s: float = 1.0, max_ahead_s: float | None = None,
+                 wall: Callable[[], float] = time.monotonic) -> None:
         if not holdover_s > 0:
             raise ValueError(f"holdover_s: must be > 0, got {holdover_s!r}")
+        if max_ahead_s is not None and not max_ahead_s > 0:
+            raise ValueError(f"max_ahead_s: must be > 0 or None, got {max_ahead_s!r}")
         self.holdover_s = holdover_s
+        self.max_ahead_s = max_ahead_s
         self._wall = wall
         self._cond = threading.Condition()
         self._base: tuple[float, float, float] | None = None  # (sim time, wall time, speed)
@@ -142,7 +155,10 @@ class SimClockFollower:
             raise ClockNotReady("no sim clock message yet")
         sim, wall, speed = self._base
         elapsed = min(max(self._wall() - wall, 0.0), self.holdover_s)
-        out = max(sim + speed * elapsed, self._last_out)  # never backwards
+        ahead = speed * elapsed
+        if self.max_ahead_s is not None and ahead > self.max_ahead_s:
+            ahead = self.max_ahead_s
+        out = max(sim + ahead, self._last_out)  # never backwards
         self._last_out = out
         return out
 
