@@ -182,6 +182,24 @@ def test_trials_in_one_batch_do_not_see_each_other() -> None:
     assert np.array_equal(both[10:], law.velocities(p2, a2, RECT, PAPER))
 
 
+def test_blind_robots_in_the_lane_sweep_by_index_parity() -> None:
+    """Two free robots in the lane over a fully attached top edge see no free point they can verify: the even
+    robot (within its trial) circulates counter-clockwise, the odd one clockwise, in a batch as alone."""
+    law = CaptureLaw()
+    lane = law.spacing(PAPER)[2]
+    chain = [[x, 0.51] for x in np.arange(-1.0, 1.01, 0.26)]
+    p = np.array([[-0.3, 0.5 + lane], [0.3, 0.5 + lane], *chain])
+    attached = np.array([False, False] + [True] * len(chain))
+    plan = law.plan(p, attached, RECT, PAPER)
+    assert not (plan.verified_right[:2] | plan.verified_left[:2]).any()
+    assert plan.delta[0] > 1e299 and plan.delta[1] < -1e299
+    batch = law.plan(np.vstack([p, p]), np.concatenate([attached, attached]), RECT, PAPER,
+                     np.repeat([0, 1], len(p)))
+    assert np.array_equal(batch.delta, np.concatenate([plan.delta, plan.delta]))
+    one_way = CaptureLaw(sweep_by_parity=False).plan(p, attached, RECT, PAPER)
+    assert one_way.delta[0] > 1e299 and one_way.delta[1] > 1e299
+
+
 def test_attached_robots_hold_and_a_lone_robot_moves_at_the_hull() -> None:
     p, attached = _random_swarm(5, 8, RECT, PAPER)
     u = CaptureLaw().velocities(p, attached, RECT, PAPER)

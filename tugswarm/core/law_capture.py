@@ -25,9 +25,11 @@ This law keeps the paper's three goals in the paper's order but gives each its o
    or free and committed (``e_j < claim height``) and ahead in the order ``(e_j, j) < (e_i, i)`` (acyclic:
    the lowest robot is blocked by attached ones only). Free here: grasp ascent (3.). Blocked: the nearest
    free end of the blocked arc that the robot can *verify* (it is sure to see every robot that could block
-   that point); none verified: an approaching robot aims at the nearer end it sees, a robot in the lane goes
-   counter-clockwise (one convention for all, kept until a verified end appears: no chattering between
-   blind choices). A robot travels in a *lane* at clearance ``lane`` above the hull (above attached robots)
+   that point); none verified: an approaching robot aims at the nearer end it sees, a robot in the lane
+   circulates in its own fixed direction, counter-clockwise if its index is even, clockwise if odd (a
+   direction that is the robot's identity, not a choice from what it sees, never chatters; half the fleet
+   searches each way, so the nearest gap is found about twice as fast, and a crowd that arrives on one side
+   wraps round both sides of the hull instead of one). A robot travels in a *lane* at clearance ``lane`` above the hull (above attached robots)
    and descends in a funnel ``e_ref = lane min(1, |delta| / (funnel lane))`` near its landing point. A free
    robot pressing on a free neighbour ahead of it in the order backs off (right of way: no standoffs).
 
@@ -39,7 +41,9 @@ This law keeps the paper's three goals in the paper's order but gives each its o
 
 Decentralised: robot ``i`` uses its own position and the positions (and attached flags, when known;
 without them attached robots still block, by their clearance) of the robots within ``neighbour_range``;
-ties in the order are broken by index. Pure: numpy only.
+ties in the order are broken by index, and the index's parity sets the sweep direction (the daemon evaluates
+its own tug as row 0, so a daemon-driven tug always sweeps counter-clockwise until tugs carry their number
+into the law). Pure: numpy only.
 """
 
 from __future__ import annotations
@@ -77,7 +81,7 @@ class Plan:
     verified_right: NDArray[np.bool_]
     verified_left: NDArray[np.bool_]
     delta: NDArray[np.float64]
-    """Arc offset of the landing point [m]; ``+1e300``: none known, circulate counter-clockwise."""
+    """Arc offset of the landing point [m]; ``+-1e300``: none known, circulate counter-clockwise (+) or clockwise (-)."""
     nominal: NDArray[np.float64]
     """(M, 2) nominal velocity [m/s], before the safety filter (0 for attached robots)."""
     cons_robot: NDArray[np.int64]
@@ -110,7 +114,7 @@ class CaptureLaw:
     """Width of the landing funnel in lane heights (the descent starts this far from the landing point)."""
     approach_height: float = 1.5
     """Blocked and nothing verified: above this clearance (in lane heights) aim at the nearer end seen,
-    below it go counter-clockwise; ``inf``: always counter-clockwise."""
+    below it circulate (:attr:`sweep_by_parity`); ``inf``: always circulate."""
     verify_slack: float = 0.25
     """Clearance of a potential blocker assumed when verifying, as a fraction of the claim height."""
     yield_margin: float = 0.25
@@ -123,6 +127,10 @@ class CaptureLaw:
     to the hull (the arc offset counts from the band's edge, so the nominal stays continuous). A boat
     steers by its heading and cannot settle a landing point to the millimetre; without the band it circles
     the point at funnel height instead of docking (seen in the SITL pair test)."""
+    sweep_by_parity: bool = True
+    """Blind robots in the lane circulate counter-clockwise if their index (within their group) is even,
+    clockwise if odd: half the fleet searches each way, and a robot's direction never changes (it is its
+    identity, not its state). False: every blind robot goes counter-clockwise."""
     name: str = "capture"
 
     def __post_init__(self) -> None:
@@ -209,13 +217,14 @@ class CaptureLaw:
         to_vertex = np.where(sigma > 0, hull.edge_lengths[edge] - offset, offset)
         ascent = sigma * np.minimum(to_vertex, np.where(sigma > 0, next_right, -next_left))
 
-        # ---- 2. blocked: nearest verified free end; else the nearer end seen (approaching) or CCW (in the lane)
+        # ---- 2. blocked: nearest verified free end; else the nearer end seen (approaching) or the robot's own sweep (in the lane)
         height = self.verify_slack * claim
         ok_r = sees_blockers(hull, normal, sd, s, x_right, +1, landing, rho, height, params.neighbour_range)
         ok_l = sees_blockers(hull, normal, sd, s, x_left, -1, landing, rho, height, params.neighbour_range)
         go_r = ok_r & (~ok_l | (x_right <= -x_left))
         nearer = np.where(x_right <= -x_left, x_right, x_left)
-        blind = np.where(e > self.approach_height * lane, nearer, np.inf)
+        sweep = np.where(_rank_in_group(n, groups) % 2 == 1, -np.inf, np.inf) if self.sweep_by_parity else np.inf
+        blind = np.where(e > self.approach_height * lane, nearer, sweep)
         escape = np.where(go_r, x_right, np.where(ok_l, x_left, blind))
         delta = np.nan_to_num(np.where(free_here, ascent, escape), posinf=_BIG, neginf=-_BIG)
 
@@ -273,6 +282,18 @@ class CaptureLaw:
             u = saturate(u, self.speed_limit_mps)
         u[att] = 0.0
         return u
+
+
+def _rank_in_group(n: int, groups: NDArray[np.int64] | None) -> NDArray[np.int64]:
+    """Each row's index among the rows of its group, in row order (its robot number within its trial)."""
+    if groups is None:
+        return np.arange(n)
+    g = np.asarray(groups, dtype=np.int64)
+    order = np.argsort(g, kind="stable")
+    sorted_g = g[order]
+    rank = np.empty(n, dtype=np.int64)
+    rank[order] = np.arange(n) - np.searchsorted(sorted_g, sorted_g, side="left")
+    return rank
 
 
 def safety_filter(u: NDArray[np.float64], robot: NDArray[np.int64], a: NDArray[np.float64], b: NDArray[np.float64],
