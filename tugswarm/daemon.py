@@ -67,6 +67,42 @@ def _say(who: str, text: str) -> None:
     print(f"{who}: {text}", file=sys.stderr, flush=True)
 
 
+class SendFirst:
+    """The mission recorder as the pump's sink, its writes held until the loop is idle.
+
+    The pump records each inbound record before the core sees it and its outputs after, before
+    yielding the step; writing them costs about as much as the core's own work (MCAP records, the
+    tlog), and a setpoint waited for all of it. Here the calls are queued in order and written when
+    the loop is about to sleep (`flush`), after the step's frames are on the wire, so the log holds
+    the same records in the same order. A core exception writes the queue first, then the error,
+    so the input that caused it is still in the log; at most ``limit`` calls are held.
+    """
+
+    def __init__(self, recorder: Any, limit: int = 256) -> None:
+        self.recorder, self.limit = recorder, limit
+        self._held: list[tuple[bool, Any]] = []  # (is an input, record or step), in call order
+
+    def input(self, record: Inbound) -> None:
+        self._held.append((True, record))
+
+    def outputs(self, step: Any) -> None:
+        self._held.append((False, step))
+        if len(self._held) >= self.limit:
+            self.flush()
+
+    def error(self, record: Inbound, exc: BaseException) -> None:
+        self.flush()
+        self.recorder.error(record, exc)
+
+    def flush(self) -> None:
+        held, self._held = self._held, []
+        for is_input, item in held:
+            if is_input:
+                self.recorder.input(item)
+            else:
+                self.recorder.outputs(item)
+
+
 class TugDaemon:
     """One tug's shell (see the module doc). `run` returns the exit status."""
 
@@ -87,6 +123,7 @@ class TugDaemon:
         self.bus: ZenohBus | None = None
         self.link: MavlinkLink | None = None
         self.recorder: Any = None
+        self.sink: SendFirst | None = None
 
     # ------------------------------------------------------------ setup
     def _radio(self) -> RadioModel | None:
@@ -161,10 +198,14 @@ class TugDaemon:
         period = 1.0 / self.config.rates.control_hz
         sched = TickScheduler(period, fallback_s=2.5 * period)
         self.scheduler = sched
+        self.sink = sink = SendFirst(self.recorder)
         try:
-            for step in pump(core, codecs, self._inbound(clock, sched), sink=self.recorder):
-                self._send(step.to_send)
-                self._observe(step, core, sched)
+            try:
+                for step in pump(core, codecs, self._inbound(clock, sched), sink=sink):
+                    self._send(step.to_send)
+                    self._observe(step, core, sched)
+            finally:
+                sink.flush()
         except Exception as exc:  # a bug in the core or a codec (house rule 8): stop commanding
             what = describe(self._last) if self._last is not None else "(no input)"
             _say(self.who, f"core raised {type(exc).__name__}: {exc}\n  on input: {what}\n{traceback.format_exc()}"
@@ -194,7 +235,10 @@ class TugDaemon:
                 sched.ticked(now)
                 yield self._remember(TickIn(now))
                 continue
-            link.wait(min(wall_delay(clock, due - now), 0.2))
+            if self.sink is not None:
+                self.sink.flush()  # idle: now the log (SendFirst)
+                now = clock.now()
+            link.wait(max(0.0, min(wall_delay(clock, due - now), 0.2)))
 
     def _remember(self, record: Inbound) -> Inbound:
         self._last = record
