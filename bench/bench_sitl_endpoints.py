@@ -58,6 +58,12 @@ def _poses(n: int) -> list[tuple[float, float, float]]:
             for i in range(n)]
 
 
+def _sysids(n: int) -> list[int]:
+    """Tug sysids 1..249 (repeating past 249 tugs: each endpoint is its own link, so a repeat only
+    matters to a client that joins two of them), then the barge tracker's 250."""
+    return [i % 249 + 1 for i in range(n)] + [250]
+
+
 def _baseline_s() -> float:
     t0 = time.process_time()
     total = 0
@@ -88,10 +94,25 @@ def world_step_cost(n: int, steps: int, batches: int) -> float:
     return _median_batches(batch, batches) / steps
 
 
-def sitl_step_cost(n: int, steps: int, batches: int) -> tuple[float, int]:
-    world = World.create(tug_start_poses=_poses(n), barge_start_pose=(0.0, 0.0, 0.0), seed=1, physics_hz=PHYSICS_HZ)
-    sim = Sim(world, ORIGIN, list(range(1, n + 1)) + [250], SimOptions(client_timeout_s=1e9))
-    clients = [mavlink2.MAVLink(None, srcSystem=i + 1, srcComponent=191) for i in range(n)]
+def _crowd_poses(n: int) -> list[tuple[float, float, float]]:
+    """Rings of tugs 0.5 m apart (touching discs) around the barge, every bow at its centre (the end phase:
+    driven in, they touch the hull and each other every step; bench_sitl_world.py's ``crowd``)."""
+    poses, ring = [], 0
+    while len(poses) < n:
+        radius = 1.45 + 0.5 * ring
+        k = min(n - len(poses), int(2.0 * math.pi * radius / 0.5))
+        ang = [2.0 * math.pi * j / k + 0.1 * ring for j in range(k)]
+        poses += [(radius * math.cos(a), radius * math.sin(a), a + math.pi) for a in ang]
+        ring += 1
+    return poses
+
+
+def sitl_step_cost(n: int, steps: int, batches: int, crowd: bool = False) -> tuple[float, int]:
+    poses = _crowd_poses(n) if crowd else _poses(n)
+    world = World.create(tug_start_poses=poses, barge_start_pose=(0.0, 0.0, 0.0), seed=1, physics_hz=PHYSICS_HZ)
+    sysids = _sysids(n)
+    sim = Sim(world, ORIGIN, sysids, SimOptions(client_timeout_s=1e9))
+    clients = [mavlink2.MAVLink(None, srcSystem=sysids[i], srcComponent=191) for i in range(n)]
     gcs = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
     for i in range(n + 1):
         sim.receive(i, bytes(gcs.heartbeat_encode(6, 8, 0, 0, 0).pack(gcs)), ("gcs", i))
@@ -99,12 +120,14 @@ def sitl_step_cost(n: int, steps: int, batches: int) -> tuple[float, int]:
         sim.step()
     for i, ap in enumerate(sim.autopilots[:n]):
         assert ap.set_mode(Mode.GUIDED) and ap.arm(force=True), i
-    # outward at 0.1 m/s (NED velocity of the ENU bearing), velocity only: the daemon's usual setpoint
+    # outward at 0.1 m/s (NED velocity of the ENU bearing), velocity only: the daemon's usual setpoint;
+    # crowd: inward (along the bow) at 0.3 m/s
     setpoints = []
     for i, c in enumerate(clients):
-        bearing = 2 * math.pi * i / n
-        vn, ve = 0.1 * math.sin(bearing), 0.1 * math.cos(bearing)
-        setpoints.append(bytes(c.set_position_target_local_ned_encode(0, i + 1, 1, 1, 3559, 0, 0, 0, vn, ve, 0,
+        bearing = poses[i][2] if crowd else 2 * math.pi * i / n
+        speed = 0.3 if crowd else 0.1
+        vn, ve = speed * math.sin(bearing), speed * math.cos(bearing)
+        setpoints.append(bytes(c.set_position_target_local_ned_encode(0, sysids[i], 1, 1, 3559, 0, 0, 0, vn, ve, 0,
                                                                       0, 0, 0, 0, 0).pack(c)))
     every = round(PHYSICS_HZ / 10.0)
     sent = [0]
@@ -128,8 +151,9 @@ def sitl_step_cost(n: int, steps: int, batches: int) -> tuple[float, int]:
 def udp_step_cost(n: int, steps: int, batches: int) -> tuple[float, int]:
     """Like :func:`sitl_step_cost` through the real UDP server loop (unpaced) and loopback sockets."""
     world = World.create(tug_start_poses=_poses(n), barge_start_pose=(0.0, 0.0, 0.0), seed=1, physics_hz=PHYSICS_HZ)
-    sim = Sim(world, ORIGIN, list(range(1, n + 1)) + [250], SimOptions(client_timeout_s=1e9))
-    endpoints = [Endpoint(i, f"v{i}", (list(range(1, n + 1)) + [250])[i], "127.0.0.1", 0) for i in range(n + 1)]
+    sysids = _sysids(n)
+    sim = Sim(world, ORIGIN, sysids, SimOptions(client_timeout_s=1e9))
+    endpoints = [Endpoint(i, f"v{i}", sysids[i], "127.0.0.1", 0) for i in range(n + 1)]
     server = Server(sim, endpoints, speed=0.0, out=io.StringIO())
     addrs = [sock.getsockname() for sock in server.socks]
 
@@ -146,10 +170,10 @@ def udp_step_cost(n: int, steps: int, batches: int) -> tuple[float, int]:
         sock.sendto(bytes(gcs.heartbeat_encode(6, 8, 0, 0, 0).pack(gcs)), addr)
     setpoints = []
     for i in range(n):
-        c = mavlink2.MAVLink(None, srcSystem=i + 1, srcComponent=191)
+        c = mavlink2.MAVLink(None, srcSystem=sysids[i], srcComponent=191)
         bearing = 2 * math.pi * i / n
         vn, ve = 0.1 * math.sin(bearing), 0.1 * math.cos(bearing)
-        setpoints.append(bytes(c.set_position_target_local_ned_encode(0, i + 1, 1, 1, 3559, 0, 0, 0, vn, ve, 0,
+        setpoints.append(bytes(c.set_position_target_local_ned_encode(0, sysids[i], 1, 1, 3559, 0, 0, 0, vn, ve, 0,
                                                                       0, 0, 0, 0, 0).pack(c)))
 
     def send_setpoints(t: float, speed: float) -> None:
@@ -196,6 +220,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=4.0, help="sim seconds per batch")
     parser.add_argument("--batches", type=int, default=5)
     parser.add_argument("--udp", action="store_true", help="also run the real UDP server loop over loopback")
+    parser.add_argument("--crowd", type=int, default=20, help="tugs in the contact (end-phase) run; 0 = skip")
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     steps = round(args.seconds * PHYSICS_HZ)
@@ -231,6 +256,11 @@ def main() -> None:
     twenty = [s for n, s, _ in rows if n == 20]
     if twenty:
         print(f"20 tugs unpaced: {dt / twenty[0]:.1f}x real time (target >= 20x)")
+    if args.crowd:
+        s, _ = sitl_step_cost(args.crowd, steps, args.batches, crowd=True)
+        print(f"{args.crowd} tugs packed around the barge, driven in (hull and tug-tug contacts, captures; in memory): "
+              f"{s * 1e6:.0f} us/step, {dt / s:.1f}x real time unpaced, {s / dt:.2f} core at 1x; "
+              f"load {os.getloadavg()[0]:.1f}")
     if udp_rows:
         fits = [n for n, _, share in udp_rows if share <= 0.5]
         print(f"over UDP: largest measured fleet within half a core: {max(fits) if fits else 0} tugs"
