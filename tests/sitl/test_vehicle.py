@@ -395,6 +395,40 @@ def test_every_recent_client_gets_telemetry_and_a_silent_one_is_dropped() -> Non
     assert link.v.counters.clients_expired == 1
 
 
+def test_datagrams_fit_the_mtu_and_every_client_gets_the_same_untargeted_bytes() -> None:
+    link = Link().booted()
+    link.ahrs.update_gps(link.t, 3.0, 4.0, 0.0, 0.0, 0.02)
+    link.ap.update_nav(link.ahrs.nav(link.t))
+
+    def receive(client: tuple[str, int], name: str, *args: object) -> None:  # no poll in between (Link.send polls)
+        enc = link.enc[client]
+        link.v.receive(bytes(getattr(enc, name + "_encode")(*args).pack(enc)), client, link.t)
+        enc.seq = (enc.seq + 1) % 256
+
+    receive(GCS, "param_request_list", 7, 1)  # banner + every PARAM_VALUE, 20 a poll, untargeted
+    receive(GCS, "request_data_stream", 7, 1, 0, 50, 1)  # every group at 50 Hz: full polls
+    receive(DAEMON, "command_long", 7, 1, 31337, 0, 0, 0, 0, 0, 0, 0, 0)  # an ack for the daemon alone
+    for index in range(60):  # 60 more PARAM_VALUEs in the first poll: more than one datagram's worth
+        receive(GCS, "param_request_read", 7, 1, b"", index)
+    raw: dict[tuple[str, int], list[bytes]] = {GCS: [], DAEMON: []}
+    for _ in range(5):
+        link.ap.step(link.t, DT)
+        for key, data in link.v.poll(link.t):
+            raw[key].append(data)
+        link.t += DT
+    dec = {key: _decoder() for key in raw}
+    msgs = {key: [m for d in data for m in dec[key].parse_buffer(d) or []] for key, data in raw.items()}
+    assert all(m.get_type() != "BAD_DATA" for box in msgs.values() for m in box)
+    assert [m.get_type() for m in msgs[DAEMON]].count("COMMAND_ACK") == 1
+    assert "COMMAND_ACK" not in [m.get_type() for m in msgs[GCS]]
+    # apart from the ack, both clients received the same packets in the same order
+    daemon_rest = [m.get_msgbuf() for m in msgs[DAEMON] if m.get_type() != "COMMAND_ACK"]
+    assert [m.get_msgbuf() for m in msgs[GCS]] == daemon_rest
+    assert len(msgs[GCS]) > 100 and max(len(d) for d in raw[GCS]) <= 1400  # several full datagrams, none over
+    # greedy packing: the first poll's datagrams are cut only when the next packet would not fit
+    assert len(raw[GCS]) > 5 and all(len(d) > 1300 for d in raw[GCS][:2])
+
+
 def test_garbage_bad_crc_unknown_ids_and_v1_frames_never_crash() -> None:
     link = Link().booted()
     enc = link.enc[GCS]
