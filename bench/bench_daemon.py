@@ -51,6 +51,17 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime + stime
 
 
+def runqueue_seconds(pid: int) -> float:
+    """Seconds the process's threads have waited on a run queue (ready, no CPU free): /proc/.../schedstat."""
+    total = 0.0
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            total += int((task / "schedstat").read_text().split()[1]) / 1e9
+        except (OSError, IndexError, ValueError):
+            continue  # a thread that just ended
+    return total
+
+
 def memory_mb(pid: int) -> dict[str, float]:
     values = {}
     for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
@@ -365,7 +376,14 @@ def step_costs(mission: Path, tmp: Path) -> dict[str, np.ndarray]:
 # ----------------------------------------------------------------------------- 2. fleet
 
 
-def bench_fleet(tmp: Path, n: int, seconds: float) -> None:
+def machine_seconds() -> tuple[float, float]:
+    """(busy, total) CPU seconds of the whole machine so far, all cores (/proc/stat)."""
+    fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    idle = fields[3] + fields[4]  # idle + iowait
+    return (sum(fields) - idle) / CLK_TCK, sum(fields) / CLK_TCK
+
+
+def bench_fleet(tmp: Path, n: int, seconds: float, sitl_nice: int = 0) -> None:
     from tugswarm.config import load_config
     from tugswarm.operator import collect
 
@@ -373,9 +391,9 @@ def bench_fleet(tmp: Path, n: int, seconds: float) -> None:
     cfg = load_config(cfg_path)
     procs: dict[str, subprocess.Popen] = {}
 
-    def spawn(name: str, *args: str) -> subprocess.Popen:
+    def spawn(name: str, *args: str, nice: int = 0) -> subprocess.Popen:
         procs[name] = subprocess.Popen([sys.executable, *args], cwd=ROOT, env=ENV, stdout=(tmp / f"{name}.out").open("w"),
-                                       stderr=(tmp / f"{name}.err").open("w"))
+                                       stderr=(tmp / f"{name}.err").open("w"), preexec_fn=_niced(nice))
         return procs[name]
 
     def wait_line(name: str, pattern: str, timeout_s: float) -> None:
@@ -395,7 +413,7 @@ def bench_fleet(tmp: Path, n: int, seconds: float) -> None:
         t_launch = time.monotonic()
         spawn("router", "-m", "tugswarm.cli", "router", str(cfg_path))
         wait_line("router", r"^READY", 60)
-        spawn("sitl", "-m", "sitl", str(cfg_path), "--zenoh", "--status", "5")
+        spawn("sitl", "-m", "sitl", str(cfg_path), "--zenoh", "--status", "5", nice=sitl_nice)
         wait_line("sitl", r"^\s+connect:", 120)
         spawn("barge", "-m", "tugswarm.cli", "barge", str(cfg_path))
         for tug in cfg.tugs:
@@ -416,6 +434,8 @@ def bench_fleet(tmp: Path, n: int, seconds: float) -> None:
         collect(obs.bus, obs.config, 5.0, obs.view)  # let the approach settle in; drain what queued meanwhile
         pids = {name: p.pid for name, p in procs.items()}
         cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+        rq0 = {name: runqueue_seconds(pid) for name, pid in pids.items()}
+        m0 = machine_seconds()
         w0 = time.monotonic()
         sim0 = obs.view.truth.t if obs.view.truth is not None else None
         states: dict[str, list[float]] = {t.id: [] for t in cfg.tugs}
@@ -428,6 +448,9 @@ def bench_fleet(tmp: Path, n: int, seconds: float) -> None:
         sim1 = obs.view.truth.t if obs.view.truth is not None else None
         sim_speed = (sim1 - sim0) / wall if sim0 is not None and sim1 is not None else math.nan
         cpu = {name: 100 * (cpu_seconds(pid) - cpu0[name]) / wall for name, pid in pids.items()}
+        rq = {name: 100 * (runqueue_seconds(pid) - rq0[name]) / wall for name, pid in pids.items()}
+        m1 = machine_seconds()
+        machine_busy = 100 * (m1[0] - m0[0]) / wall  # of the machine's 100 % x cores
         mem = {name: memory_mb(pid) for name, pid in pids.items()}
         phases = [obs.view.status[t.id].phase.name for t in cfg.tugs if t.id in obs.view.status]
         within = []
@@ -454,15 +477,19 @@ def bench_fleet(tmp: Path, n: int, seconds: float) -> None:
           f"(all READY {t_ready:.0f} s after launch); load average {os.getloadavg()[0]:.1f}")
     print(f"phases: {', '.join(f'{p} x{phases.count(p)}' for p in sorted(set(phases)))}; "
           f"neighbours within ds per tug (median): {np.median(within) if within else 'n/a'} of {n - 1} heard")
-    print("| process | CPU % of one core | RSS MB | PSS MB | USS MB |\n| --- | --- | --- | --- | --- |")
+    print("(waiting for a CPU: % of the window its threads were ready but not running, summed over threads)")
+    print("| process | CPU % of one core | waiting for a CPU % | RSS MB | PSS MB | USS MB |\n"
+          "| --- | --- | --- | --- | --- | --- |")
     d_cpu = np.array([cpu[t] for t in tugs])
     for label, names in [(f"tug daemon (median of {n})", tugs), ("SITL", ["sitl"]), ("barge bridge", ["barge"]),
                          ("router", ["router"])]:
-        print(f"| {label} | {np.median([cpu[x] for x in names]):.1f} | {np.median([mem[x]['rss'] for x in names]):.0f} | "
+        print(f"| {label} | {np.median([cpu[x] for x in names]):.1f} | {np.median([rq[x] for x in names]):.1f} | "
+              f"{np.median([mem[x]['rss'] for x in names]):.0f} | "
               f"{np.median([mem[x]['pss'] for x in names]):.0f} | {np.median([mem[x]['uss'] for x in names]):.0f} |")
     total = sum(cpu.values())
-    print(f"tug daemons: CPU p10/p90 {pct(d_cpu, 10):.1f}/{pct(d_cpu, 90):.1f} %; sum of all {len(cpu)} processes "
-          f"{total:.0f} % of the machine's 200 %")
+    print(f"tug daemons: CPU p10/p90 {pct(d_cpu, 10):.1f}/{pct(d_cpu, 90):.1f} %, sum {d_cpu.sum():.0f} %; all {len(cpu)} "
+          f"processes of the fleet {total:.0f} %; the whole machine was busy {machine_busy:.0f} % of its "
+          f"{100 * (os.cpu_count() or 1)} % (others' work: {machine_busy - total:.0f} %); SITL niceness {sitl_nice}")
     print(f"own-state rate seen on zenoh per daemon: median {np.median(rates):.2f} Hz (min {min(rates):.2f}, "
           f"configured {cfg.rates.state_hz:g})")
     print(f"SITL over the window: {sim_speed:.3f} sim s per wall s (from its truth messages on zenoh: "
@@ -481,6 +508,7 @@ def main() -> int:
     ap.add_argument("--keep", metavar="DIR", default=None, help="work in DIR and keep the logs")
     ap.add_argument("--laws", default="paper,capture", help="control laws for the latency runs")
     ap.add_argument("--nice", type=int, default=0, help="niceness of the latency run's daemon and baseline (root: < 0)")
+    ap.add_argument("--sitl-nice", type=int, default=0, help="niceness of the fleet run's SITL (root: < 0)")
     ap.add_argument("--neighbours", type=int, default=19, help="synthetic neighbours the latency run's daemon hears")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench_daemon_") as d:
@@ -506,7 +534,7 @@ def main() -> int:
                   f"setpoints {r['daemon setpoint rate Hz'][0]:.2f} Hz; daemon CPU {r['daemon CPU %'][0]:.1f} % of one core; "
                   f"RSS {mem[0]:.0f} MB, PSS {mem[1]:.0f} MB, USS {mem[2]:.0f} MB\n")
         if not args.skip_fleet:
-            bench_fleet(tmp, args.tugs, args.fleet_s)
+            bench_fleet(tmp, args.tugs, args.fleet_s, args.sitl_nice)
     return 0
 
 
