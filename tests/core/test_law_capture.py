@@ -99,7 +99,8 @@ def test_arc_coordinates_round_trip(s0: float) -> None:
 @settings(derandomize=True, max_examples=60, deadline=None)
 @given(st.integers(0, 100_000))
 def test_visibility_bound_is_conservative_on_random_convex_hulls(seed: int) -> None:
-    """The unrolled offset-curve bound behind the free-end verification never underestimates a distance."""
+    """The bounds behind the free-end verification (unrolled offset curve, chord through a vertex) never
+    underestimate a distance."""
     rng = np.random.default_rng(seed)
     k = int(rng.integers(3, 9))
     ang = np.sort(rng.uniform(0.0, 2.0 * np.pi, k))
@@ -107,6 +108,9 @@ def test_visibility_bound_is_conservative_on_random_convex_hulls(seed: int) -> N
         hull = Hull.from_vertices(np.column_stack((np.cos(ang), np.sin(ang))) * rng.uniform(0.5, 2.0, (k, 1)))
     except ValueError:
         return
+    t = hull.tangents
+    if (np.einsum("ij,ij->i", np.roll(t, 1, axis=0), t) < -0.5).any():
+        return  # an interior angle below 60 degrees: a disc of radius D may cut the boundary twice (out of scope)
     robots = rng.uniform(-3.0, 3.0, (64, 2))
     proj = hull.closest_boundary_points(robots)
     out = proj.signed_distance > 0.0
@@ -135,6 +139,23 @@ def test_visibility_bound_is_conservative_on_random_convex_hulls(seed: int) -> N
             vert = np.flatnonzero(np.hypot(*(hull.vertices - target[i]).T) < radius)
             centres += [hull.vertices[vert] + h * cone[vert] for cone in lifts[1:] for h in (rho, rho + height)]
             assert np.hypot(*(np.vstack(centres) - robots[i]).T).max() <= reach[i] + 1e-9
+
+
+def test_a_free_point_round_a_corner_is_verified_through_the_vertex() -> None:
+    """In the lane 0.45 from a corner of the 2.1 x 1.05 rectangle, a free point 0.2 round it: its blockers are
+    0.90 or less away, within range 1; the unrolled bound (1.39) cannot tell, the chord through the corner can."""
+    hull = Hull.rectangle(2.1, 1.05)
+    robot = np.array([[0.6, 0.525 + 0.31]])
+    proj = hull.closest_boundary_points(robot)
+    s, _, _ = arc_coordinates(hull, proj.point, proj.on_edge, proj.index)
+    corner_s = hull.edge_lengths[0] + hull.edge_lengths[1]  # the top-right corner (vertex 0 is bottom-left)
+    x = np.array([corner_s - 0.195]) - s  # on the right side, 0.195 below the corner (clockwise from the robot)
+    args = (hull, proj.normal, proj.signed_distance, s, x, -1, 0.255, 0.0, 0.039)
+    assert sees_blockers(*args, 1.0)[0]
+    assert not sees_blockers(*args, 0.95)[0]  # not loose either: the chord bound is 0.998
+    target, _, _ = boundary_at(hull, s + x)
+    lifted = np.array([[1.05 + 0.039, target[0, 1] - 0.255]])  # the farthest possible blocker
+    assert np.hypot(*(lifted - robot)[0]) < 1.0
 
 
 # ------------------------------------------------------------------ decentralised

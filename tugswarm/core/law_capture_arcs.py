@@ -92,23 +92,65 @@ def sees_blockers(hull: Hull, normal: NDArray[np.float64], sd: NDArray[np.float6
     arc away, and its centre ``h`` in ``[rho, rho + height]`` above the hull. Unrolling the offset curve
     through the robot (length ``X + sd Theta`` to above the blocker, ``Theta`` the turning of the outward
     normal on the way) bounds the distance: ``d <= sqrt((X + sd Theta)^2 + (sd - h)^2)``
-    (tests/core/test_law_capture.py checks the bound on random convex hulls). The bound only shrinks while
-    the robot travels along its lane towards the point, so a verified point stays verified. When the
-    blocked arc reaches back past the robot's own projection, that end is bounded from the point itself,
-    which does not change along the way either.
+    (tests/core/test_law_capture.py checks the bound on random convex hulls). Around a corner the turning
+    term is loose; the chord through the first vertex ahead is a second bound (:func:`_within_via_vertex`),
+    and a point is verified when either holds. Both only shrink while the robot travels along its lane
+    towards the point (the vertex bound may grow by at most ``rho + height`` when the robot passes a vertex
+    and the far end lies beyond the next one), so a verified point stays verified. The near end of the
+    blocked arc, which may reach back past the robot's own projection, is bounded from the point itself,
+    always (not only once the robot is that close): that check does not change along the way either.
     """
     point, edge, offset = boundary_at(hull, s + x)
     ahead, behind = blocked_half_widths(hull, edge, offset, point, radius)
     far, near = (ahead, behind) if direction > 0 else (behind, ahead)
     ok = _within(hull, normal, sd, s, np.abs(x) + far, direction, robot_radius, height, reach)
+    ok |= _within_via_vertex(hull, normal, sd, s, np.abs(x) + far, direction, robot_radius, height, reach)
     # the blocked arc may also reach back past the robot's own projection. Its blockers there lie between
     # the robot and the far side of the point, so bound them as seen from the point itself (the turning from
     # the point covers the robot's): the same bound all along the robot's way to the point
-    back = near > np.abs(x)
-    if back.any():
-        n_point = hull.normals[edge]
-        ok &= ~back | _within(hull, n_point, sd, s + x, near, -direction, robot_radius, height, reach)
-    return ok
+    # This check is made whether or not the arc reaches back that far yet: were it switched on only once the
+    # robot comes within `near` of the point, a point verified from further away could be lost on the way
+    # (seen at the ship's bow: a robot shuttled between two positions 15 mm apart for 60 s).
+    n_point = hull.normals[edge]
+    back = (_within(hull, n_point, sd, s + x, near, -direction, robot_radius, height, reach)
+            | _within_via_vertex(hull, n_point, sd, s + x, near, -direction, robot_radius, height, reach))
+    return ok & back
+
+
+def _within_via_vertex(hull: Hull, normal: NDArray[np.float64], sd: NDArray[np.float64], s: NDArray[np.float64],
+                       arc: NDArray[np.float64], direction: int, robot_radius: float, height: float,
+                       reach: float) -> NDArray[np.bool_]:
+    """A second bound for blockers less than ``arc`` away in ``direction``, through the first vertex ``v`` ahead.
+
+    The unrolled bound pays ``sd Theta`` for the turn of the offset curve at a corner; the chord through the
+    corner is shorter. Blockers before ``v`` (on the robot's own edge) are within ``sqrt(a^2 + drop^2)``,
+    ``a`` the arc to ``v``; blockers past ``v`` within ``|r - v| + |v - q|``, where ``|v - q| <=
+    sqrt(X^2 + h^2)`` while they lie on the edge leaving ``v`` (``q - v`` is then a boundary chord plus a
+    lift along that edge's normal, at right angles) and ``X + h`` beyond it. Along the lane towards ``v`` all
+    three terms shrink; inside ``v``'s normal cone they are constant.
+    """
+    starts = np.concatenate(([0.0], np.cumsum(hull.edge_lengths)[:-1]))
+    kk = len(hull.vertices)
+    s = np.mod(s, hull.perimeter)
+    k = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, kk - 1)
+    offset = s - starts[k]
+    if direction > 0:
+        v_idx = np.where(offset <= 0.0, k, (k + 1) % kk)
+        to_v = np.where(offset <= 0.0, 0.0, hull.edge_lengths[k] - offset)
+        after = v_idx  # the edge leaving v counter-clockwise
+    else:
+        v_idx = k
+        to_v = offset
+        after = (k - 1) % kk  # the edge ending at v, walked clockwise
+    rbar, _, _ = boundary_at(hull, s)
+    r = rbar + np.maximum(sd, 0.0)[:, None] * normal
+    r_v = np.hypot(*(r - hull.vertices[v_idx]).T)
+    past = np.maximum(arc - to_v, 0.0)
+    h = robot_radius + height
+    v_q = np.where(past <= hull.edge_lengths[after], np.sqrt(past * past + h * h), past + h)
+    drop = np.maximum(np.abs(sd - robot_radius), np.abs(sd - robot_radius - height))
+    before = np.sqrt(np.minimum(arc, to_v) ** 2 + drop * drop)
+    return (arc > to_v) & (sd > 0.0) & (np.maximum(before, r_v + v_q) <= reach)
 
 
 def _within(hull: Hull, normal: NDArray[np.float64], sd: NDArray[np.float64], s: NDArray[np.float64],
