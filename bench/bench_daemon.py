@@ -1,19 +1,29 @@
 """Tug daemon benchmarks, real processes on loopback: latency, memory, CPU, real time with 20 daemons.
 
-    python bench/bench_daemon.py [--latency-s 60] [--fleet-s 30] [--tugs 20] [--skip-fleet]
+    OPENBLAS_NUM_THREADS=1 python bench/bench_daemon.py [--latency-s 60] [--laws paper,capture] [--neighbours 19]
+        [--fleet-s 30] [--tugs 20] [--fleet-law capture] [--sitl-nice N] [--skip-latency] [--skip-fleet]
+        [--keep DIR] [--profile]
 
-1. **Position in -> setpoint out** (one daemon, ``--clock monotonic``): this process plays the
-   autopilot over UDP (HEARTBEAT, GLOBAL_POSITION_INT / ATTITUDE at 10 Hz, GPS_RAW_INT at 5 Hz,
-   acks for mode and arm) and the barge bridge on zenoh (a stationary barge, 10 Hz), starts the
-   fleet, and times each SET_POSITION_TARGET_GLOBAL_INT against the newest GLOBAL_POSITION_INT sent
-   before it (one monotonic clock for both processes). Baseline in the same run: a minimal pymavlink
-   process that answers each position with a setpoint at once (the loopback + Python floor).
+1. **Position in -> setpoint out** (one daemon per law, ``--clock monotonic``): this process plays
+   the autopilot over UDP (HEARTBEAT, GLOBAL_POSITION_INT / ATTITUDE at 10 Hz, GPS_RAW_INT at 5 Hz,
+   acks for mode and arm), the barge bridge on zenoh (a stationary barge, 10 Hz) and ``--neighbours``
+   other tugs (their states at 10 Hz: six inside ds, the rest heard but outside the field), starts
+   the fleet, and times each SET_POSITION_TARGET_GLOBAL_INT against the newest GLOBAL_POSITION_INT
+   sent before it (one monotonic clock for both processes). Baseline in the same run: a minimal
+   pymavlink process that answers each position with a setpoint at once (the loopback + Python
+   floor). Also: the daemon's CPU (% of one core) and RSS/PSS/USS over the run, the "tick wait"
+   (newest position received -> its tick, from the daemon's own mission log), and the CPU of each
+   pump step, re-running the daemon's own log in this process (`step_costs`).
 2. **A fleet of ``--tugs`` daemons** in a star through one router, against the SITL (``--zenoh``,
-   real time): every daemon hears the other 19 at 10 Hz. After the start, over ``--fleet-s``: CPU
-   per process from ``/proc/<pid>/stat`` (% of one core), memory from ``/proc/<pid>/smaps_rollup``
-   (RSS, PSS, USS), the SITL's lag behind real time, each daemon's state rate seen on zenoh.
+   paced at real time): every daemon hears the other 19 at 10 Hz. After the start, over
+   ``--fleet-s``: CPU per process (``/proc/<pid>/stat``, % of one core), time its threads waited for
+   a CPU (``schedstat``), memory (``smaps_rollup``: RSS, PSS, USS), how busy the whole machine was
+   and how much of it was other people's work (``/proc/stat``), each daemon's state rate seen on
+   zenoh, and the SITL's speed over the window (its truth messages: sim seconds per wall second).
+   ``--sitl-nice -10`` (root) keeps the SITL's single thread in real time on a machine others load.
 
 Prints tables with medians. The machine is shared: the load average is printed with the results.
+Figures and how to read them: docs/daemon.md, "Performance".
 """
 
 from __future__ import annotations
@@ -93,14 +103,14 @@ def write_demo_one_tug(tmp: Path, law: str) -> Path:
     return path
 
 
-def write_ring(tmp: Path, n: int) -> Path:
+def write_ring(tmp: Path, n: int, law: str = "capture") -> Path:
     out = subprocess.run([sys.executable, str(ROOT / "tools" / "make_ring_config.py"), "bench", str(n), "4.5", "4.0",
                           "1.5", "8.0"], capture_output=True, text=True, check=True).stdout
     udp = free_block(socket.SOCK_DGRAM, n + 1, 10)
     tcp = free_block(socket.SOCK_STREAM, 1)
     out = re.sub(r"\[sitl\][^\[]*", f"[sitl]\nbase_port = {udp}\nport_stride = 10\n\n", out)
     out = re.sub(r"\[zenoh\][^\[]*", f'[zenoh]\ntopology = "star"\nbase_port = {tcp}\n\n', out)
-    out = out.replace('law = "paper"', 'law = "capture"')
+    out = out.replace('law = "paper"', f'law = "{law}"')
     path = tmp / f"ring{n}.toml"
     path.write_text(out)
     return path
@@ -383,11 +393,11 @@ def machine_seconds() -> tuple[float, float]:
     return (sum(fields) - idle) / CLK_TCK, sum(fields) / CLK_TCK
 
 
-def bench_fleet(tmp: Path, n: int, seconds: float, sitl_nice: int = 0) -> None:
+def bench_fleet(tmp: Path, n: int, seconds: float, sitl_nice: int = 0, law: str = "capture") -> None:
     from tugswarm.config import load_config
     from tugswarm.operator import collect
 
-    cfg_path = write_ring(tmp, n)
+    cfg_path = write_ring(tmp, n, law)
     cfg = load_config(cfg_path)
     procs: dict[str, subprocess.Popen] = {}
 
@@ -473,7 +483,7 @@ def bench_fleet(tmp: Path, n: int, seconds: float, sitl_nice: int = 0) -> None:
     tugs = [t.id for t in cfg.tugs]
     lags = re.findall(r"lag=\s*([\d.]+) s", (tmp / "sitl.out").read_text())
     rates = [sum(states[t]) / wall for t in tugs]
-    print(f"\n## {n} daemons + SITL + barge bridge + router, star, {wall:.0f} s after the start "
+    print(f"\n## {n} daemons (law {law!r}) + SITL + barge bridge + router, star, {wall:.0f} s after the start "
           f"(all READY {t_ready:.0f} s after launch); load average {os.getloadavg()[0]:.1f}")
     print(f"phases: {', '.join(f'{p} x{phases.count(p)}' for p in sorted(set(phases)))}; "
           f"neighbours within ds per tug (median): {np.median(within) if within else 'n/a'} of {n - 1} heard")
@@ -508,6 +518,7 @@ def main() -> int:
     ap.add_argument("--keep", metavar="DIR", default=None, help="work in DIR and keep the logs")
     ap.add_argument("--laws", default="paper,capture", help="control laws for the latency runs")
     ap.add_argument("--nice", type=int, default=0, help="niceness of the latency run's daemon and baseline (root: < 0)")
+    ap.add_argument("--fleet-law", default="capture", help="control law of the fleet run")
     ap.add_argument("--sitl-nice", type=int, default=0, help="niceness of the fleet run's SITL (root: < 0)")
     ap.add_argument("--neighbours", type=int, default=19, help="synthetic neighbours the latency run's daemon hears")
     args = ap.parse_args()
@@ -534,7 +545,7 @@ def main() -> int:
                   f"setpoints {r['daemon setpoint rate Hz'][0]:.2f} Hz; daemon CPU {r['daemon CPU %'][0]:.1f} % of one core; "
                   f"RSS {mem[0]:.0f} MB, PSS {mem[1]:.0f} MB, USS {mem[2]:.0f} MB\n")
         if not args.skip_fleet:
-            bench_fleet(tmp, args.tugs, args.fleet_s, args.sitl_nice)
+            bench_fleet(tmp, args.tugs, args.fleet_s, args.sitl_nice, args.fleet_law)
     return 0
 
 

@@ -270,3 +270,50 @@ def test_a_core_exception_stops_setpoints_and_exits_1_with_the_input_logged(tmp_
 
     records = list(MissionLogReader(f.run_dir / "tugs" / "tug1" / "mission.mcap").records())
     assert any(isinstance(r, CoreError) and "planted" in r.error for r in records)
+
+
+
+# ------------------------------------------------------------------------- SendFirst (the daemon's sink)
+
+
+def _log_of(tmp_path, name: str, inputs: list, wrap: bool, fail_at: float) -> list:  # noqa: ANN001
+    """Pump ``inputs`` through a real core and recorder (held by `SendFirst` or not); the log read back."""
+    from tugswarm.config import config_to_table, load_config
+    from tugswarm.daemon import SendFirst
+    from tugswarm.loop import build, pump
+    from tugswarm.record import MissionLogReader, MissionRecorder
+    from tugswarm.record.mcaplog import LogHeader
+
+    config = load_config(write_config(tmp_path))
+    core, codecs = build(config, "tug1")
+
+    class FailsAt:  # the real core, raising at one input as a core bug would
+        def handle(self, event):  # noqa: ANN001, ANN202
+            if event.t >= fail_at:
+                raise RuntimeError("boom")
+            return core.handle(event)
+
+    header = LogHeader(tug_id="tug1", config=config_to_table(config), code_fingerprint="test")
+    recorder = MissionRecorder(tmp_path / f"{name}.mcap", header)
+    sink = SendFirst(recorder, limit=7) if wrap else recorder
+    with pytest.raises(RuntimeError, match="boom"):
+        try:
+            for k, _step in enumerate(pump(FailsAt(), codecs, iter(inputs), sink=sink)):
+                if wrap and k % 3 == 2:
+                    sink.flush()  # as the daemon does when its loop goes idle
+        finally:
+            if wrap:
+                sink.flush()
+            recorder.close()
+    return [(type(r).__name__, r.t, getattr(r, "canonical", None)) for r in MissionLogReader(tmp_path / f"{name}.mcap").records()]
+
+
+def test_send_first_writes_the_same_log_in_the_same_order_and_the_failing_input_before_the_error(tmp_path) -> None:
+    from tugswarm.record import TickIn
+
+    inputs = [TickIn(0.1 * k) for k in range(1, 40)]
+    direct = _log_of(tmp_path, "direct", inputs, wrap=False, fail_at=3.5)
+    held = _log_of(tmp_path, "held", inputs, wrap=True, fail_at=3.5)
+    assert held == direct
+    assert [name for name, _t, _c in held[-2:]] == ["TickIn", "CoreError"] and held[-2][1] >= 3.5
+    assert sum(name == "TickIn" for name, _t, _c in held) == 35 and any(name == "CoreOut" for name, _t, _c in held)

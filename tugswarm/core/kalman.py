@@ -36,6 +36,11 @@ period (bench/bench_core.py: a track update went from ~60 to ~43 us CPU on the 2
 load 3). `ekf_update` is the procedural twin; tests check both against filterpy's `update`
 (filterpy's ``test_procedure_form`` idea).
 
+The neighbour tracks take `Track.update_full_cv` instead: a constant-velocity track measured in
+full (``H = I``), the same estimator in closed form on Python floats
+(`tugswarm.core.kalman_floats.cv_update`, equal to round-off; ~24 instead of ~74 us CPU per
+neighbour message at load 5). The state still lives in the track's filterpy EKF.
+
 State orders and the models themselves: `tugswarm.core.process_models` (re-exported here).
 
 Pure: numpy, scipy and filterpy only. Textbook letters are allowed here (as in estimator.py).
