@@ -18,11 +18,9 @@ import pytest  # noqa: E402
 
 
 def _free_port(kind: int) -> int:
-    # Bind port 0 and give the port back. Another process could grab it before the test binds it;
-    # on loopback in a test run that race is rare enough, and the error would be loud (EADDRINUSE).
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    from tests.ports import free_port  # below the ephemeral range: see tests/ports.py
+
+    return free_port(kind)
 
 
 @pytest.fixture

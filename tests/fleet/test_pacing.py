@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.ports import free_block
+
 from tugswarm.core.messages import SimClock
 from tugswarm.fleet.pacing import ProgressGate
 from tugswarm.transport.clock import SimClockFollower
@@ -93,23 +95,7 @@ def test_a_capped_follower_never_runs_far_past_a_held_simulator() -> None:
 
 
 def _free_udp_base(count: int, stride: int) -> int:
-    for _ in range(100):
-        socks = []
-        try:
-            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-                s.bind(("127.0.0.1", 0))
-                base = int(s.getsockname()[1])
-            for i in range(count):
-                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(t)
-                t.bind(("127.0.0.1", base + stride * i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for t in socks:
-                t.close()
-    raise RuntimeError("no free UDP block")
+    return free_block(socket.SOCK_DGRAM, count, stride)
 
 
 def test_the_server_holds_the_world_while_the_gate_is_closed_and_announces_pause_and_resume() -> None:

@@ -20,34 +20,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from tests.ports import free_block  # re-exported: bench/ uses it
+
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1", "MAVLINK20": "1", "MAVLINK_DIALECT": "ardupilotmega"}
-
-
-def _block_free(kind: int, ports: list[int]) -> bool:
-    socks = []
-    try:
-        for port in ports:
-            s = socket.socket(socket.AF_INET, kind)
-            socks.append(s)
-            s.bind(("127.0.0.1", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        for s in socks:
-            s.close()
-
-
-def free_block(kind: int, count: int, stride: int = 1) -> int:
-    """A base port whose ``count`` ports ``base + stride * i`` are free now (TCP or UDP)."""
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, kind) as s:
-            s.bind(("127.0.0.1", 0))
-            base = int(s.getsockname()[1])
-        if base + stride * count < 65000 and _block_free(kind, [base + stride * i for i in range(count)]):
-            return base
-    raise RuntimeError("no free port block")
 
 
 def _toml_tugs(tugs: list[tuple[str, int, float, float, float]]) -> str:

@@ -28,6 +28,8 @@ import pymap3d  # noqa: E402
 import pytest  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
+from tests.ports import free_block  # noqa: E402
+
 pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -35,23 +37,7 @@ MODULES = "misc,wp,rally,fence,param,arm,mode,rc,cmdlong,output"  # ArduPilot au
 
 
 def _free_base() -> int:
-    for _ in range(100):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = s.getsockname()[1]
-        socks = []
-        try:
-            for i in range(4):
-                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(sock)
-                sock.bind(("127.0.0.1", base + 10 * i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for sock in socks:
-                sock.close()
-    raise RuntimeError("no free UDP port range")
+    return free_block(socket.SOCK_DGRAM, 4, 10)  # four endpoints, the config's stride
 
 
 def _enu(msg) -> tuple[float, float]:

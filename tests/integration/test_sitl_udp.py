@@ -113,6 +113,15 @@ def recv(conn: mavutil.mavfile, kind: str | list[str], timeout: float = 10.0, co
     raise AssertionError(f"no {kind} within {timeout} s")
 
 
+def latest(conn: mavutil.mavfile, kind: str, timeout: float = 10.0):
+    """The newest ``kind`` with a position fix: what is queued is drained first (a loaded machine queues
+    seconds of telemetry, and before the first fix GLOBAL_POSITION_INT carries lat = lon = 0)."""
+    last = None
+    while (msg := conn.recv_match(type=kind, blocking=False)) is not None:
+        last = msg if msg.lat != 0 or msg.lon != 0 else last
+    return last if last is not None else recv(conn, kind, timeout, cond=lambda m: m.lat != 0 or m.lon != 0)
+
+
 def enu_e7(lat_e7: int, lon_e7: int) -> tuple[float, float]:
     x, y, _ = pymap3d.geodetic2enu(lat_e7 * 1e-7, lon_e7 * 1e-7, 0.0, 38.98290, -76.48410, 0.0)
     return float(x), float(y)
@@ -139,23 +148,23 @@ def test_guided_velocity_drives_the_tug_then_the_timeout_holds_it(sitl) -> None:
     assert (ack.result, ack.target_system, ack.target_component) == (0, 1, 191)
     daemon.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
     assert recv(daemon, "COMMAND_ACK", cond=lambda m: m.command == 400).result == 0
-    start = enu(recv(gcs, "GLOBAL_POSITION_INT"))  # tug1 starts at (0, 3) facing south
+    start = enu(latest(gcs, "GLOBAL_POSITION_INT"))  # tug1 starts at (0, 3) facing south
     t_end = time.monotonic() + 8.0 / SPEED
     while time.monotonic() < t_end:  # 0.3 m/s east, heading east (mask 2535)
         daemon.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2535, 0, 0, 0, 0.0, 0.3, 0, 0, 0, 0, math.pi / 2, 0)
         daemon.recv_match(blocking=True, timeout=0.1)
         gcs.recv_match(blocking=False)
     daemon.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2535, 0, 0, 0, 0.0, 0.3, 0, 0, 0, 0, math.pi / 2, 0)
-    moved = enu(recv(gcs, "GLOBAL_POSITION_INT"))
+    moved = enu(latest(gcs, "GLOBAL_POSITION_INT"))
     assert moved[0] - start[0] > 0.8  # east
     assert abs(moved[1] - start[1]) < 0.8
     text = recv(gcs, "STATUSTEXT", timeout=8.0 / SPEED + 5, cond=lambda m: "target not received" in m.text)
     assert text.text == "target not received last 3secs, stopping"
     assert not [m for m in _drain(gcs) if m.get_type() == "COMMAND_ACK"]  # acks went to the daemon only
     time.sleep(3.0 / SPEED)  # let it settle into loiter
-    held = enu(recv(gcs, "GLOBAL_POSITION_INT"))
+    held = enu(latest(gcs, "GLOBAL_POSITION_INT"))
     time.sleep(6.0 / SPEED)
-    later = enu(recv(gcs, "GLOBAL_POSITION_INT"))
+    later = enu(latest(gcs, "GLOBAL_POSITION_INT"))
     assert math.dist(held, later) < 0.5  # holding station (loiter radius 0.3 m)
     target = recv(gcs, "POSITION_TARGET_GLOBAL_INT")  # a loitering boat reports its loiter point
     assert math.dist(enu_e7(target.lat_int, target.lon_int), later) < 0.6

@@ -49,7 +49,8 @@ def _poll_until(bus: ZenohBus, want: Callable[[list[Received]], bool], timeout_s
         if want(got):
             return got
         time.sleep(0.01)
-    raise AssertionError(f"timed out with {len(got)} samples")
+    raise AssertionError(f"timed out with {len(got)} samples ({sum(s.key.endswith('/cmd') for s in got)} on /cmd; bus received {bus.received}, "
+                         f"radio in flight {bus.radio.in_flight if bus.radio is not None else None})")
 
 
 @pytest.fixture
@@ -217,14 +218,17 @@ def test_radio_loss_and_latency_on_a_real_subscription(buses, zenoh_endpoint) ->
     b.subscribe(payloads.tug_key_pattern(FLEET), capacity=4096, radio=True)
     b.subscribe(payloads.cmd_key(FLEET))  # not through the radio
     pub = a.declare_publisher(payloads.tug_state_key(FLEET, "a"), "tug-state", reliable=True)
-    while not pub.matching_status.matching:
+    # reliable, as the launcher and the operator declare it; and matched before the put: a put made before
+    # b's second subscription has reached a is routed nowhere (seen on a loaded machine: 1000 of 1001)
+    cmd_pub = a.declare_publisher(payloads.cmd_key(FLEET), "fleet-cmd", reliable=True)
+    while not (pub.matching_status.matching and cmd_pub.matching_status.matching):
         time.sleep(0.01)
     n = 1000
     for i in range(n):
         pub.put(struct.pack("<Id", i, time.monotonic()))
     a.put(payloads.cmd_key(FLEET), b"cmd", "fleet-cmd")
     got = _poll_until(b, lambda g: b.radio is not None and b.received >= n + 1 and b.radio.in_flight == 0
-                      and any(s.key.endswith("/state") for s in g), timeout_s=10.0)
+                      and any(s.key.endswith("/state") for s in g), timeout_s=30.0)
     states = [s for s in got if s.key.endswith("/state")]
     cmd = [s for s in got if s.key.endswith("/cmd")]
     assert len(cmd) == 1
