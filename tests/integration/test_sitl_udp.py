@@ -148,7 +148,7 @@ def test_guided_velocity_drives_the_tug_then_the_timeout_holds_it(sitl) -> None:
     assert (ack.result, ack.target_system, ack.target_component) == (0, 1, 191)
     daemon.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
     assert recv(daemon, "COMMAND_ACK", cond=lambda m: m.command == 400).result == 0
-    start = enu(latest(gcs, "GLOBAL_POSITION_INT"))  # tug1 starts at (0, 3) facing south
+    start = enu(latest(gcs, "GLOBAL_POSITION_INT"))  # tug1 starts at (-0.6, 3) facing south
     t_end = time.monotonic() + 8.0 / SPEED
     while time.monotonic() < t_end:  # 0.3 m/s east, heading east (mask 2535)
         daemon.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2535, 0, 0, 0, 0.0, 0.3, 0, 0, 0, 0, math.pi / 2, 0)

@@ -89,7 +89,7 @@ def _lat_lon(pair: Pair, x: float, y: float) -> tuple[int, int]:
 
 def test_velocity_setpoints_move_the_tug_then_the_timeout_holds_it() -> None:
     pair = Pair().guided_armed()
-    start = pair.truth_xy.copy()  # tug1 starts at (0, 3) facing south
+    start = pair.truth_xy.copy()  # tug1 starts at (-0.6, 3) facing south
     # the daemon's setpoint: GLOBAL_INT frame, velocity + heading, 0.3 m/s east (vn 0, ve 0.3), 5 Hz
     pair.run(12.0, 0.2, lambda: pair.send("set_position_target_global_int", 0, 1, 1, 5, 2535, 0, 0, 0.0,
                                           0.0, 0.3, 0.0, 0, 0, 0, math.pi / 2, 0.0))
@@ -140,7 +140,7 @@ def test_velocity_with_yaw_and_a_southward_vx_backs_up_as_rover_does() -> None:
 
 def test_attachment_is_reported_at_once_when_the_tug_touches_the_barge() -> None:
     pair = Pair().guided_armed()
-    # tug1 at (0, 3) faces south toward the barge (half beam 0.35 m): go south slowly. Velocity only
+    # tug1 at (-0.6, 3) faces south toward the barge (half beam 0.35 m): go south slowly. Velocity only
     # (3559): with a yaw (2535) Rover would *reverse* because vx < 0 (the quirk of reference §2.3).
     pair.run(40.0, 0.2, lambda: pair.send("set_position_target_global_int", 0, 1, 1, 5, 3559, 0, 0, 0.0,
                                           -0.1, 0.0, 0.0, 0, 0, 0, 0.0, 0.0))
