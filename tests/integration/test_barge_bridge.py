@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import signal
 import subprocess
 import sys
@@ -60,7 +61,9 @@ def test_publishes_the_tracked_barge_stops_when_the_tracker_stops_and_recovers(t
         sitl.signal(signal.SIGSTOP)
         try:
             took = obs.wait(lambda v: v.barge.phase.name == "FAULT", 10, "the bridge reporting stale input")
-            assert took < 6.0 and obs.view.barge.reason.startswith("barge fix stale for")
+            # Positions (10 Hz) and GPS reports (5 Hz) both stop; whichever passes the timeout first is named.
+            assert took < 6.0 and re.match(r"(barge fix|tracker GPS report) stale for", obs.view.barge.reason), \
+                obs.view.barge.reason
             for s in obs.bus.poll():
                 pass
             time.sleep(1.0)
