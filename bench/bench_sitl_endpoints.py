@@ -46,6 +46,8 @@ from sitl.sim import Sim, SimOptions  # noqa: E402
 from sitl.world import World  # noqa: E402
 from tugswarm.core.frames import GeoOrigin  # noqa: E402
 
+from bench_sitl_world import crowd_poses  # noqa: E402  (this directory: one definition of the end-phase rings)
+
 ORIGIN = GeoOrigin(38.9829, -76.4841, 0.0)
 PHYSICS_HZ = 100.0
 
@@ -94,21 +96,8 @@ def world_step_cost(n: int, steps: int, batches: int) -> float:
     return _median_batches(batch, batches) / steps
 
 
-def _crowd_poses(n: int) -> list[tuple[float, float, float]]:
-    """Rings of tugs 0.5 m apart (touching discs) around the barge, every bow at its centre (the end phase:
-    driven in, they touch the hull and each other every step; bench_sitl_world.py's ``crowd``)."""
-    poses, ring = [], 0
-    while len(poses) < n:
-        radius = 1.45 + 0.5 * ring
-        k = min(n - len(poses), int(2.0 * math.pi * radius / 0.5))
-        ang = [2.0 * math.pi * j / k + 0.1 * ring for j in range(k)]
-        poses += [(radius * math.cos(a), radius * math.sin(a), a + math.pi) for a in ang]
-        ring += 1
-    return poses
-
-
 def sitl_step_cost(n: int, steps: int, batches: int, crowd: bool = False) -> tuple[float, int]:
-    poses = _crowd_poses(n) if crowd else _poses(n)
+    poses = crowd_poses(n) if crowd else _poses(n)
     world = World.create(tug_start_poses=poses, barge_start_pose=(0.0, 0.0, 0.0), seed=1, physics_hz=PHYSICS_HZ)
     sysids = _sysids(n)
     sim = Sim(world, ORIGIN, sysids, SimOptions(client_timeout_s=1e9))

@@ -53,8 +53,10 @@ def cruise_world(n: int, integrator: str) -> tuple[World, object]:
     return w, commands
 
 
-def crowd_world(n: int, integrator: str) -> tuple[World, object]:
-    # rings of tugs facing the barge centre, 0.5 m apart (touching discs), all pushing inwards
+def crowd_poses(n: int) -> list[tuple[float, float, float]]:
+    """Rings of ``n`` tugs 0.5 m apart (touching discs) around the barge, every bow at its centre: the end
+    phase (driven in, they touch the hull and each other every step). Also used by bench_sitl_endpoints.py
+    and sitl_golden.py."""
     poses, ring = [], 0
     while len(poses) < n:
         radius = 1.45 + 0.5 * ring
@@ -62,6 +64,11 @@ def crowd_world(n: int, integrator: str) -> tuple[World, object]:
         ang = np.linspace(0.0, 2.0 * np.pi, k, endpoint=False) + 0.1 * ring
         poses += [(radius * math.cos(a), radius * math.sin(a), a + math.pi) for a in ang]
         ring += 1
+    return poses
+
+
+def crowd_world(n: int, integrator: str) -> tuple[World, object]:
+    poses = crowd_poses(n)  # all pushing inwards
     w = World.create(tug_start_poses=poses, seed=1, integrator=integrator,
                      contact_params=ContactParams(workspace_radius_m=50.0))
     cmd = np.full((n, 2), 0.3)

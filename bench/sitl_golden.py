@@ -42,6 +42,8 @@ from sitl.world import World  # noqa: E402
 from tugswarm.config import load_config  # noqa: E402
 from tugswarm.core.frames import GeoOrigin  # noqa: E402
 
+from bench_sitl_world import crowd_poses  # noqa: E402  (this directory: one definition of the end-phase rings)
+
 
 class _Digest:
     def __init__(self) -> None:
@@ -132,13 +134,7 @@ def demo() -> tuple[str, _Digest, Sim]:
 
 def crowd() -> tuple[str, _Digest, Sim]:
     n = 20
-    poses, ring = [], 0
-    while len(poses) < n:
-        radius = 1.45 + 0.5 * ring
-        k = min(n - len(poses), int(2.0 * math.pi * radius / 0.5))
-        ang = np.linspace(0.0, 2.0 * np.pi, k, endpoint=False) + 0.1 * ring
-        poses += [(radius * math.cos(a), radius * math.sin(a), a + math.pi) for a in ang]
-        ring += 1
+    poses = crowd_poses(n)
     world = World.create(tug_start_poses=poses, barge_start_pose=(0.0, 0.0, 0.0), seed=5)
     sim = Sim(world, GeoOrigin(38.9829, -76.4841, 0.0), list(range(1, n + 1)) + [250],
               SimOptions(client_timeout_s=1e9))

@@ -16,23 +16,19 @@ from collections.abc import Callable  # noqa: E402
 
 import pytest  # noqa: E402
 
-
-def _free_port(kind: int) -> int:
-    from tests.ports import free_port  # below the ephemeral range: see tests/ports.py
-
-    return free_port(kind)
+from tests.ports import free_port  # noqa: E402  (below the ephemeral range: see tests/ports.py)
 
 
 @pytest.fixture
 def free_tcp_port() -> Callable[[], int]:
     """A function returning a currently free TCP port on 127.0.0.1 (call it once per port needed)."""
-    return lambda: _free_port(socket.SOCK_STREAM)
+    return lambda: free_port(socket.SOCK_STREAM)
 
 
 @pytest.fixture
 def free_udp_port() -> Callable[[], int]:
     """A function returning a currently free UDP port on 127.0.0.1."""
-    return lambda: _free_port(socket.SOCK_DGRAM)
+    return lambda: free_port(socket.SOCK_DGRAM)
 
 
 @pytest.fixture

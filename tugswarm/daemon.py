@@ -221,24 +221,28 @@ class TugDaemon:
                 yield self._remember(MavlinkIn(t, data))
             # A fresh own position ticks *before* the neighbours' samples are drained: those cost about
             # 0.13 ms each (19 neighbours at 10 Hz: ~2.5 ms per period), the setpoint should not wait.
-            now = clock.now()
-            if now >= sched.next_tick():
-                sched.ticked(now)
-                yield self._remember(TickIn(now))
+            if (tick := self._due_tick(clock, sched)) is not None:
+                yield tick
             for s in bus.poll():
                 yield self._remember(ZenohIn(s.t, s.key, s.payload))
             for p in bus.poll_presence():
                 yield self._remember(ZenohIn(p.t, p.key, b"", "put" if p.alive else "delete"))
-            now = clock.now()
-            due = sched.next_tick()
-            if now >= due:
-                sched.ticked(now)
-                yield self._remember(TickIn(now))
+            if (tick := self._due_tick(clock, sched)) is not None:
+                yield tick
                 continue
             if self.sink is not None:
                 self.sink.flush()  # idle: now the log (SendFirst)
-                now = clock.now()
-            link.wait(max(0.0, min(wall_delay(clock, due - now), 0.2)))
+            link.wait(max(0.0, min(wall_delay(clock, sched.next_tick() - clock.now()), 0.2)))
+
+    def _due_tick(self, clock: Clock, sched: TickScheduler) -> TickIn | None:
+        """The control tick, if it is due now (and marked taken), else None."""
+        now = clock.now()
+        if now < sched.next_tick():
+            return None
+        sched.ticked(now)
+        tick = TickIn(now)
+        self._remember(tick)
+        return tick
 
     def _remember(self, record: Inbound) -> Inbound:
         self._last = record

@@ -94,10 +94,6 @@ def test_a_capped_follower_never_runs_far_past_a_held_simulator() -> None:
     assert uncapped.now() == pytest.approx(12.5)  # the old contract without the cap
 
 
-def _free_udp_base(count: int, stride: int) -> int:
-    return free_block(socket.SOCK_DGRAM, count, stride)
-
-
 def test_the_server_holds_the_world_while_the_gate_is_closed_and_announces_pause_and_resume() -> None:
     from sitl.server import Endpoint, Server
     from sitl.sim import Sim
@@ -105,7 +101,7 @@ def test_the_server_holds_the_world_while_the_gate_is_closed_and_announces_pause
 
     cfg = load_config(ROOT / "configs" / "demo.toml")
     sim = Sim.from_config(cfg)
-    base = _free_udp_base(len(cfg.tugs) + 1, 10)
+    base = free_block(socket.SOCK_DGRAM, len(cfg.tugs) + 1, 10)
     endpoints = [Endpoint(i, f"v{i}", 1 + i, "127.0.0.1", base + 10 * i) for i in range(len(cfg.tugs) + 1)]
     asked: list[float] = []
     pauses: list[tuple[float, float]] = []

@@ -34,15 +34,11 @@ ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 SPEED = 2.0
 
 
-def _free_block(kind: int, count: int, stride: int) -> int:
-    return free_block(kind, count, stride)
-
-
 def demo_copy(tmp_path: Path) -> Path:
     """configs/demo.toml with the SITL's and zenoh's port blocks moved to free ones."""
     text = (ROOT / "configs" / "demo.toml").read_text()
-    udp = _free_block(socket.SOCK_DGRAM, 4, 10)
-    tcp = _free_block(socket.SOCK_STREAM, 6, 1)
+    udp = free_block(socket.SOCK_DGRAM, 4, 10)
+    tcp = free_block(socket.SOCK_STREAM, 6, 1)
     text, k1 = re.subn(r"\[sitl\][^\[]*", f"[sitl]\nbase_port = {udp}\nport_stride = 10\n\n", text)
     text, k2 = re.subn(r"\[zenoh\][^\[]*", f'[zenoh]\ntopology = "peer"\nbase_port = {tcp}\n\n', text)
     assert k1 == k2 == 1

@@ -36,10 +36,6 @@ ROOT = Path(__file__).resolve().parents[2]
 MODULES = "misc,wp,rally,fence,param,arm,mode,rc,cmdlong,output"  # ArduPilot autotest's list
 
 
-def _free_base() -> int:
-    return free_block(socket.SOCK_DGRAM, 4, 10)  # four endpoints, the config's stride
-
-
 def _enu(msg) -> tuple[float, float]:
     x, y, _ = pymap3d.geodetic2enu(msg.lat * 1e-7, msg.lon * 1e-7, 0.0, 38.98290, -76.48410, 0.0)
     return float(x), float(y)
@@ -47,7 +43,7 @@ def _enu(msg) -> tuple[float, float]:
 
 def run_session(workdir: Path, transcript: Path) -> dict[str, object]:
     """Start the SITL and MAVProxy, run the scripted session, return what was observed."""
-    base = _free_base()
+    base = free_block(socket.SOCK_DGRAM, 4, 10)
     config = workdir / "demo.toml"
     text = re.sub(r"\[sitl\][^\[]*", f"[sitl]\nbase_port = {base}\nport_stride = 10\n\n",
                   (ROOT / "configs" / "demo.toml").read_text())

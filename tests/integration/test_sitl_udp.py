@@ -23,33 +23,12 @@ import pymap3d  # noqa: E402
 import pytest  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
+from tests.ports import free_block  # noqa: E402
+
 pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[2]
 SPEED = 2.0
-
-
-def _ports_free(ports: list[int]) -> bool:
-    socks = []
-    try:
-        for port in ports:
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            socks.append(s)
-            s.bind(("127.0.0.1", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        for s in socks:
-            s.close()
-
-
-def _base_port(free_udp_port, count: int, stride: int) -> int:
-    for _ in range(50):
-        base = free_udp_port()
-        if base + stride * count < 65000 and _ports_free([base + stride * i for i in range(count)]):
-            return base
-    raise RuntimeError("no free UDP port range")
 
 
 def write_config(tmp_path: Path, base_port: int, stride: int = 10) -> Path:
@@ -88,8 +67,8 @@ class SitlProcess:
 
 
 @pytest.fixture
-def sitl(tmp_path, free_udp_port):
-    base = _base_port(free_udp_port, 4, 10)
+def sitl(tmp_path):
+    base = free_block(socket.SOCK_DGRAM, 4, 10)
     proc = SitlProcess(write_config(tmp_path, base), "--speed", str(SPEED))
     proc.base = base
     yield proc
@@ -189,8 +168,8 @@ def test_barge_tracker_endpoint_streams_pose_and_never_arms(sitl) -> None:
     assert recv(bridge, "COMMAND_ACK", cond=lambda m: m.command == 400).result == 4
 
 
-def test_sigint_stops_cleanly_with_counters(tmp_path, free_udp_port) -> None:
-    base = _base_port(free_udp_port, 4, 10)
+def test_sigint_stops_cleanly_with_counters(tmp_path) -> None:
+    base = free_block(socket.SOCK_DGRAM, 4, 10)
     proc = SitlProcess(write_config(tmp_path, base))
     conn = connect(base, 255, 190)
     recv(conn, "HEARTBEAT")
@@ -205,8 +184,8 @@ def test_sigint_stops_cleanly_with_counters(tmp_path, free_udp_port) -> None:
     assert re.search(r"tug1\s+rx \d+ pkts \(bad crc [1-9]\d*, malformed [1-9]\d*,.*\), 0 commands", out), out
 
 
-def test_a_port_in_use_is_a_clear_error(tmp_path, free_udp_port) -> None:
-    base = _base_port(free_udp_port, 4, 10)
+def test_a_port_in_use_is_a_clear_error(tmp_path) -> None:
+    base = free_block(socket.SOCK_DGRAM, 4, 10)
     blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     blocker.bind(("127.0.0.1", base + 10))
     try:
