@@ -75,7 +75,9 @@ def run_session(workdir: Path, transcript: Path) -> dict[str, object]:
         start = _enu(watcher.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=5))
         for _ in range(7):  # tug1 faces south: 0.2 m/s ahead in BODY_NED (mask 4039), resent every second
             child.sendline("velocity 0.2 0 0")
-            child.expect("GUIDED>")
+            # MAVProxy echoes the vector; its prompt is redrawn around asynchronous output and was seen
+            # split ("G" ... "UIDED> ") in a CI run, so the echo is what marks the command as taken
+            child.expect(r"z:-?\d+\.\d+")
             time.sleep(1.0)
             watcher.mav.heartbeat_send(6, 8, 0, 0, 0)
         child.sendline("status GLOBAL_POSITION_INT")
