@@ -41,14 +41,15 @@ This law keeps the paper's three goals in the paper's order but gives each its o
 
 Decentralised: robot ``i`` uses its own position and the positions (and attached flags, when known;
 without them attached robots still block, by their clearance) of the robots within ``neighbour_range``;
-ties in the order are broken by index, and the index's parity sets the sweep direction (the daemon evaluates
-its own tug as row 0, so a daemon-driven tug always sweeps counter-clockwise until tugs carry their number
-into the law). Pure: numpy only.
+ties in the order are broken by index, and the robot number's parity sets the sweep direction. A robot's
+number is its row within its group, except that :attr:`CaptureLaw.own_index` numbers row 0: the daemon
+evaluates its own tug as row 0 and builds its law with ``own_index`` = the tug's index in the fleet config's
+``[[tugs]]`` (:meth:`CaptureLaw.for_robot`), so real tugs sweep both ways, as in the study. Pure: numpy only.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -131,6 +132,10 @@ class CaptureLaw:
     """Blind robots in the lane circulate counter-clockwise if their index (within their group) is even,
     clockwise if odd: half the fleet searches each way, and a robot's direction never changes (it is its
     identity, not its state). False: every blind robot goes counter-clockwise."""
+    own_index: int | None = None
+    """The robot number of row 0 (its sweep parity): a daemon's own tug, evaluated as row 0 of its batch,
+    passes its index in the fleet config (:meth:`for_robot`). None: row 0 is robot 0 of its group, like every
+    other row numbered by its place in its group (the study's trials)."""
     name: str = "capture"
 
     def __post_init__(self) -> None:
@@ -148,6 +153,12 @@ class CaptureLaw:
             raise ValueError(f"lane_factor: must be >= 1 (the lane passes above attached robots), got {self.lane_factor}")
         if not self.claim_fraction < 1.0:
             raise ValueError(f"claim_fraction: must be < 1, got {self.claim_fraction}")
+        if self.own_index is not None and not (isinstance(self.own_index, (int, np.integer)) and self.own_index >= 0):
+            raise ValueError(f"own_index: must be an integer >= 0 or None, got {self.own_index!r}")
+
+    def for_robot(self, index: int) -> "CaptureLaw":
+        """This law for the robot numbered ``index`` evaluated as row 0 (a tug daemon: its fleet index)."""
+        return replace(self, own_index=int(index))
 
     def spacing(self, params: FieldParams) -> tuple[float, float, float, float]:
         """``(c_safe, D, lane, claim)`` for these field parameters [m]: kept clearance, landing spacing
@@ -223,7 +234,7 @@ class CaptureLaw:
         ok_l = sees_blockers(hull, normal, sd, s, x_left, -1, landing, rho, height, params.neighbour_range)
         go_r = ok_r & (~ok_l | (x_right <= -x_left))
         nearer = np.where(x_right <= -x_left, x_right, x_left)
-        sweep = np.where(_rank_in_group(n, groups) % 2 == 1, -np.inf, np.inf) if self.sweep_by_parity else np.inf
+        sweep = np.where(self.robot_numbers(n, groups) % 2 == 1, -np.inf, np.inf) if self.sweep_by_parity else np.inf
         blind = np.where(e > self.approach_height * lane, nearer, sweep)
         escape = np.where(go_r, x_right, np.where(ok_l, x_left, blind))
         delta = np.nan_to_num(np.where(free_here, ascent, escape), posinf=_BIG, neginf=-_BIG)
@@ -282,6 +293,14 @@ class CaptureLaw:
             u = saturate(u, self.speed_limit_mps)
         u[att] = 0.0
         return u
+
+
+    def robot_numbers(self, n: int, groups: NDArray[np.int64] | None = None) -> NDArray[np.int64]:
+        """(n,) each row's robot number: its index within its group, row 0 renumbered by :attr:`own_index`."""
+        rank = _rank_in_group(n, groups)
+        if self.own_index is not None and n:
+            rank[0] = self.own_index
+        return rank
 
 
 def _rank_in_group(n: int, groups: NDArray[np.int64] | None) -> NDArray[np.int64]:

@@ -82,7 +82,9 @@ class TugCore:
         self.config = config
         self.tuning = tuning or CoreTuning()
         self.hull, self.field = config.hull, config.field
-        self.law = make_law(config.controller.law)
+        law = make_law(config.controller.law)
+        identify = getattr(law, "for_robot", None)  # a law with per-robot identity (capture: its sweep parity)
+        self.law = identify(config.tug_index(tug_id)) if identify is not None else law
         c = config.controller
         self.control_params = ControlParams(vmax_mps=c.vmax_mps, heading_hold_speed_mps=c.heading_hold_speed_mps)
         est = estimator or EstimatorParams()
