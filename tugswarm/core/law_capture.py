@@ -57,7 +57,7 @@ from numpy.typing import NDArray
 from tugswarm.core.field_batch import neighbour_pairs
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
-from tugswarm.core.law_capture_arcs import arc_coordinates, blocked_half_widths, sees_blockers
+from tugswarm.core.law_capture_arcs import arc_coordinates, blocked_half_widths, boundary_at, edge_starts, sees_blockers
 from tugswarm.core.laws import LAWS, grouped_pairs, register_law, saturate
 
 __all__ = ["CaptureLaw", "Plan"]
@@ -132,6 +132,12 @@ class CaptureLaw:
     """Blind robots in the lane circulate counter-clockwise if their index (within their group) is even,
     clockwise if odd: half the fleet searches each way, and a robot's direction never changes (it is its
     identity, not its state). False: every blind robot goes counter-clockwise."""
+    vertex_gain: float | None = 0.3
+    """Land at a free vertex seen on the landing stretch instead of its nearest end when the vertex's ``|rbar|``
+    is higher by more than this fraction (:meth:`_better_vertex`); None = the nearest end always."""
+    corner_steer: bool = True
+    """Disc robots landing at a vertex turn round it to the contact farthest from the origin
+    (:meth:`_corner_turn`); False: they stop where they enter the vertex's normal cone."""
     own_index: int | None = None
     """The robot number of row 0 (its sweep parity): a daemon's own tug, evaluated as row 0 of its batch,
     passes its index in the fleet config (:meth:`for_robot`). None: row 0 is robot 0 of its group, like every
@@ -237,10 +243,17 @@ class CaptureLaw:
         sweep = np.where(self.robot_numbers(n, groups) % 2 == 1, -np.inf, np.inf) if self.sweep_by_parity else np.inf
         blind = np.where(e > self.approach_height * lane, nearer, sweep)
         escape = np.where(go_r, x_right, np.where(ok_l, x_left, blind))
-        delta = np.nan_to_num(np.where(free_here, ascent, escape), posinf=_BIG, neginf=-_BIG)
+        delta = np.where(free_here, ascent, escape)
+        if self.vertex_gain is not None:
+            delta = self._better_vertex(hull, s, delta, free_here, go_r, ok_l, x_right, x_left, next_left, next_right,
+                                        bm, lo, hi, params.neighbour_range)
+        delta = np.nan_to_num(delta, posinf=_BIG, neginf=-_BIG)
+        reach_delta = delta
+        if self.corner_steer and rho > 0.0:
+            reach_delta = delta + rho * self._corner_turn(hull, s, delta, normal, proj.on_edge)
 
         # ---- nominal: to the lane point above the landing point, down the funnel near it
-        aim = np.sign(delta) * np.maximum(np.abs(delta) - self.landing_tolerance * params.dmin, 0.0)
+        aim = np.sign(reach_delta) * np.maximum(np.abs(reach_delta) - self.landing_tolerance * params.dmin, 0.0)
         step = np.clip(aim, -lane, lane)
         e_ref = lane * np.minimum(1.0, np.abs(aim) / (self.funnel * lane))
         w = step[:, None] * tangent - (e - e_ref)[:, None] * normal
@@ -294,6 +307,71 @@ class CaptureLaw:
         u[att] = 0.0
         return u
 
+
+    def _better_vertex(self, hull: Hull, s: NDArray[np.float64], delta: NDArray[np.float64], free_here: NDArray[np.bool_],
+                       go_r: NDArray[np.bool_], ok_l: NDArray[np.bool_], x_right: NDArray[np.float64],
+                       x_left: NDArray[np.float64], next_left: NDArray[np.float64], next_right: NDArray[np.float64],
+                       bm: NDArray[np.int64], lo: NDArray[np.float64], hi: NDArray[np.float64],
+                       reach: float) -> NDArray[np.float64]:
+        """A free vertex seen on the landing stretch instead of a much poorer chain end (grasp, third priority).
+
+        The landing stretch is the free stretch the robot lands on: round its projection when it is free
+        there, else beyond the verified end it heads for. Its local maxima of ``|rbar|`` are its vertices and
+        its ends; the ascent (or escape) picks the nearest one, which may be a chain end in the middle of a
+        long edge, ``|rbar|`` well below a free vertex a little further on. The best vertex of the stretch
+        within ``reach`` of arc replaces it when its ``|rbar|`` is higher by more than :attr:`vertex_gain`.
+        """
+        n, perimeter = len(s), hull.perimeter
+        beyond_r, beyond_l = np.full(n, np.inf), np.full(n, -np.inf)
+        m = lo >= x_right[bm]
+        np.minimum.at(beyond_r, bm[m], lo[m])
+        m = hi <= x_left[bm]
+        np.maximum.at(beyond_l, bm[m], hi[m])
+        esc_r = ~free_here & go_r
+        esc_l = ~free_here & ~go_r & ok_l
+        a = np.where(free_here, next_left, np.where(esc_r, x_right, np.where(esc_l, beyond_l, np.nan)))
+        b = np.where(free_here, next_right, np.where(esc_r, beyond_r, np.where(esc_l, x_left, np.nan)))
+        rel = np.mod(edge_starts(hull)[None, :] - s[:, None] + 0.5 * perimeter, perimeter) - 0.5 * perimeter
+        with np.errstate(invalid="ignore"):
+            inside = (rel > a[:, None]) & (rel < b[:, None]) & (np.abs(rel) <= reach)
+        value = np.where(inside, np.hypot(hull.vertices[:, 0], hull.vertices[:, 1])[None, :], -np.inf)
+        k = np.argmax(value, axis=1)
+        rows = np.arange(n)
+        best, x = value[rows, k], rel[rows, k]
+        finite = np.isfinite(delta)
+        pt, _, _ = boundary_at(hull, s + np.where(finite, delta, 0.0))
+        base = np.hypot(pt[:, 0], pt[:, 1])
+        better = finite & np.isfinite(best) & (best > base * (1.0 + self.vertex_gain))
+        return np.where(better, x, delta)
+
+    def _corner_turn(self, hull: Hull, s: NDArray[np.float64], delta: NDArray[np.float64], normal: NDArray[np.float64],
+                     on_edge: NDArray[np.bool_]) -> NDArray[np.float64]:
+        """Angle [rad] (counter-clockwise +) still to turn round a vertex landing point to its best contact.
+
+        A disc landing at a vertex touches it anywhere in the vertex's normal cone; its centre ``v + rho n``
+        is farthest from the origin for ``n`` along ``v`` (clipped to the cone). The arc coordinate has no
+        length inside the cone, so the landing offset is extended by ``rho`` times the turn from the normal
+        on arrival (the robot's own inside the cone, else the arrival edge's) to that best normal; without
+        it a robot stops on the cone's edge (with the dead band, 0.05 short of it: ``|r|`` 1.26 instead of
+        1.40 at fleet6's corners). 0 where the landing point is not a vertex.
+        """
+        starts = edge_starts(hull)
+        kk = len(starts)
+        target = np.mod(s + np.where(np.abs(delta) < _BIG, delta, 0.0), hull.perimeter)
+        gap = np.abs(np.mod(target[:, None] - starts[None, :] + 0.5 * hull.perimeter, hull.perimeter) - 0.5 * hull.perimeter)
+        k = np.argmin(gap, axis=1)
+        at_vertex = (gap[np.arange(len(s)), k] < 1e-9) & (np.abs(delta) < _BIG)
+        n_in, n_out = hull.normals[(k - 1) % kk], hull.normals[k]  # edge ending at v, edge leaving v
+        v = hull.vertices[k]
+        ang = lambda a, b: np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1])  # noqa: E731
+        width = ang(n_in, n_out)  # the cone, counter-clockwise from n_in
+        vn = np.hypot(v[:, 0], v[:, 1])
+        v_hat = v / np.where(vn > 0.0, vn, 1.0)[:, None]
+        best = np.clip(ang(n_in, v_hat), 0.0, width)  # angle of the best normal from n_in
+        in_cone = ~on_edge & (delta == 0.0)
+        arrive = np.where(in_cone, ang(n_in, normal), np.where(delta > 0.0, 0.0, width))
+        arrive = np.clip(arrive, 0.0, width)
+        return np.where(at_vertex, best - arrive, 0.0)
 
     def robot_numbers(self, n: int, groups: NDArray[np.int64] | None = None) -> NDArray[np.int64]:
         """(n,) each row's robot number: its index within its group, row 0 renumbered by :attr:`own_index`."""

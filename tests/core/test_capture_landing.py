@@ -1,0 +1,52 @@
+"""Where the capture law lands disc robots (docs/capture.md §4): round a vertex to its best contact, and at a
+free vertex seen on the landing stretch rather than at a much poorer chain end."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tugswarm.core.field_params import FieldParams
+from tugswarm.core.geometry import Hull
+from tugswarm.core.law_capture import CaptureLaw
+from tugswarm.core.swarm import SwarmParams, simulate
+
+TUGS = FieldParams(ds=1.5, dmin=0.2, nu=5000.0, kappa=2.0, k=0.15, workspace_radius=8.0, robot_radius=0.25)
+BARGE = Hull.rectangle(2.2, 0.8)  # configs/scenarios/fleet6.toml
+SIM = SwarmParams(dt_s=0.05, horizon_s=40.0, capture_tolerance_m=0.05, speed_limit_mps=0.3)
+
+
+def _land(law: CaptureLaw, starts: list[list[float]], attached: int = 0):  # noqa: ANN202
+    """Simulate from ``starts``; the first ``attached`` robots start attached (they hold)."""
+    p = np.array(starts, dtype=float)
+    limits = np.where(np.arange(len(p)) < attached, 0.0, 0.3)
+    return simulate(p, BARGE, TUGS, law, SIM, speed_limit_mps=limits)
+
+
+def test_a_lone_tug_landing_at_a_corner_turns_round_it_to_the_diagonal() -> None:
+    """Arriving over the top edge, near the top-right corner: the landing point is the vertex. Without the turn
+    the tug stops where it enters the vertex's normal cone (|r| 1.26-1.28); with it, near the diagonal
+    (1.1, 0.4) + 0.25 (1.1, 0.4)/|.|, |r| = 1.42."""
+    start = [[0.6, 1.9]]
+    steered = _land(CaptureLaw(), start)
+    plain = _land(CaptureLaw(corner_steer=False), start)
+    assert steered.attached.all() and plain.attached.all()
+    r_steered = np.hypot(*steered.final_positions[0, 0])
+    r_plain = np.hypot(*plain.final_positions[0, 0])
+    assert r_plain < 1.29
+    assert r_steered > 1.39
+    direction = steered.final_positions[0, 0] - np.array([1.1, 0.4])
+    # within the landing dead band (0.25 dmin = 0.05 m of arc, 11.5 degrees at rho = 0.25) plus a little
+    assert np.degrees(abs(np.arctan2(direction[1], direction[0]) - np.arctan2(0.4, 1.1))) < 16.0
+
+
+def test_a_free_vertex_on_the_landing_stretch_beats_a_chain_end_mid_edge() -> None:
+    """Robot 0 holds at the top-right corner (its blocked arc reaches 0.7 along the top edge); robot 1 arrives
+    over the middle of the top edge. Its nearest landing point is the end of that blocked arc (|rbar| 0.57);
+    the top-left vertex (|rbar| 1.17), free and within sight, is where it should land."""
+    starts = [[1.28, 0.58], [0.3, 1.8]]
+    best = _land(CaptureLaw(), starts, attached=1)
+    nearest = _land(CaptureLaw(vertex_gain=None), starts, attached=1)
+    assert best.attached.all() and nearest.attached.all()
+    assert nearest.final_positions[0, 1, 0] > 0.0  # by the chain end, right of the middle
+    assert best.final_positions[0, 1, 0] < -1.0  # at the top-left corner
+    assert np.hypot(*best.final_positions[0, 1]) > 1.39
