@@ -57,6 +57,7 @@ from tugswarm.core.field_batch import neighbour_pairs
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
 from tugswarm.core.law_capture_arcs import arc_coordinates, blocked_half_widths, sees_blockers
+from tugswarm.core.law_capture_one import capture_velocity_of_one
 from tugswarm.core.laws import LAWS, grouped_pairs, register_law, saturate
 
 __all__ = ["CaptureLaw", "Plan"]
@@ -282,6 +283,13 @@ class CaptureLaw:
             u = saturate(u, self.speed_limit_mps)
         u[att] = 0.0
         return u
+
+    def velocity_of_one(self, own: NDArray[np.float64], neighbours: NDArray[np.float64],
+                        neighbours_attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
+                        field: tuple[float, NDArray[np.float64]] | None = None) -> NDArray[np.float64]:
+        """:class:`~tugswarm.core.laws.OneRobotLaw`: row 0 of :meth:`velocities` (own robot first, never
+        attached) on Python floats (``law_capture_one.py``: ~0.1 ms, not milliseconds); ``field`` is unused."""
+        return np.array(capture_velocity_of_one(self, own, neighbours, neighbours_attached, hull, params))
 
 
 def _rank_in_group(n: int, groups: NDArray[np.int64] | None) -> NDArray[np.int64]:

@@ -1,0 +1,366 @@
+"""The ``capture`` law for one robot on Python floats: what a tug's daemon evaluates every control period.
+
+:meth:`CaptureLaw.velocities <tugswarm.core.law_capture.CaptureLaw.velocities>` plans every row of a batch
+with a few hundred small numpy calls (milliseconds for a handful of robots). A daemon needs one row, its own,
+and robot ``i``'s row depends only on its own position and on the neighbours within ``neighbour_range``
+(the law is decentralised): :func:`capture_velocity_of_one` is that row, the same arithmetic step by step
+(``law_capture.py``'s :meth:`~tugswarm.core.law_capture.CaptureLaw.plan` and ``safety_filter``,
+``law_capture_arcs.py``'s arc geometry) on Python floats, so it equals row 0 of the batch to round-off
+(``tests/core/test_law_capture_one.py`` checks it on random and edge-case scenes; any change to the batch
+law must be made here too, or that test fails and says where the two forms part).
+
+Row 0 is the own robot: it is never attached, no neighbour precedes it in a tie of the order ``(e_j, j)``,
+and its index is even (it sweeps counter-clockwise when blind). Pure: math and bisect only, plus
+:class:`~tugswarm.core.geometry.Hull`'s one-point projection.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from typing import TYPE_CHECKING, Any
+
+from tugswarm.core.field_params import FieldParams
+from tugswarm.core.geometry import Hull
+from tugswarm.core.law_capture_arcs import edge_starts
+
+if TYPE_CHECKING:
+    from tugswarm.core.law_capture import CaptureLaw
+
+__all__ = ["capture_velocity_of_one"]
+
+_BIG = 1e300  # as law_capture._BIG: "no landing point known: keep circulating"
+_TWO_PI = 2.0 * math.pi
+
+
+class _Geom:
+    """A hull's arrays as Python lists (per-element numpy indexing costs more than the arithmetic)."""
+
+    __slots__ = ("k", "perimeter", "vx", "vy", "tx", "ty", "nx", "ny", "vnx", "vny", "lengths", "starts")
+
+    def __init__(self, hull: Hull) -> None:
+        self.k = len(hull.vertices)
+        self.perimeter = hull.perimeter
+        self.vx, self.vy = hull.vertices[:, 0].tolist(), hull.vertices[:, 1].tolist()
+        self.tx, self.ty = hull.tangents[:, 0].tolist(), hull.tangents[:, 1].tolist()
+        self.nx, self.ny = hull.normals[:, 0].tolist(), hull.normals[:, 1].tolist()
+        vn = hull._vertex_normals  # noqa: SLF001 (the same numbers the batch projection uses)
+        self.vnx, self.vny = vn[:, 0].tolist(), vn[:, 1].tolist()
+        self.lengths = hull.edge_lengths.tolist()
+        self.starts = edge_starts(hull).tolist()  # numpy's cumsum: the batch's very numbers
+
+
+_GEOMS: dict[int, tuple[Hull, _Geom]] = {}
+
+
+def _geom(hull: Hull) -> _Geom:
+    hit = _GEOMS.get(id(hull))
+    if hit is not None and hit[0] is hull:
+        return hit[1]
+    if len(_GEOMS) > 32:  # a daemon has one hull; studies build a few
+        _GEOMS.clear()
+    g = _Geom(hull)
+    _GEOMS[id(hull)] = (hull, g)  # the hull is kept alive with its entry, so its id is not reused
+    return g
+
+
+def _project(hull: Hull, g: _Geom, px: float, py: float) -> tuple[float, float, bool, float, float, float, int, float, float]:
+    """``(qx, qy, on_edge, nx, ny, sd, edge, offset, s)``: projection, outward normal (as the batch's
+    ``_normals_at``), signed distance, and arc coordinates (as ``arc_coordinates``)."""
+    qx, qy, on_edge, k, _, _, sd = hull._project_xy(px, py)  # noqa: SLF001 (bit-equal to the batch form)
+    if on_edge:
+        nx, ny = g.nx[k], g.ny[k]
+        offset = (qx - g.vx[k]) * g.tx[k] + (qy - g.vy[k]) * g.ty[k]
+        offset = min(max(offset, 0.0), g.lengths[k])
+    else:
+        if sd > 0.0:
+            nx, ny = (px - qx) / sd, (py - qy) / sd
+        else:
+            nx, ny = g.vnx[k], g.vny[k]
+        offset = 0.0
+    return qx, qy, on_edge, nx, ny, sd, k, offset, g.starts[k] + offset
+
+
+def _boundary_at(g: _Geom, s: float) -> tuple[float, float, int, float]:
+    """``(x, y, edge, offset)`` of the boundary at arc coordinate ``s`` (``boundary_at``)."""
+    s = s % g.perimeter  # np.mod's semantics for floats
+    k = min(max(bisect_right(g.starts, s) - 1, 0), g.k - 1)
+    offset = min(s - g.starts[k], g.lengths[k])
+    return g.vx[k] + offset * g.tx[k], g.vy[k] + offset * g.ty[k], k, offset
+
+
+def _half_widths(g: _Geom, edge: int, offset: float, px: float, py: float, radius: float) -> tuple[float, float]:
+    """``(ahead, behind)`` of ``blocked_half_widths`` for one boundary point."""
+    kk, lengths = g.k, g.lengths
+    out = []
+    for direction in (1, -1):
+        rem = lengths[edge] - offset if direction > 0 else offset
+        if rem >= radius:
+            out.append(radius)
+            continue
+        width = None
+        k = edge
+        for _ in range(kk):
+            k = (k + direction) % kk
+            a = k if direction > 0 else (k + 1) % kk
+            dx, dy = g.tx[k] * direction, g.ty[k] * direction
+            wx, wy = g.vx[a] - px, g.vy[a] - py
+            wd = wx * dx + wy * dy
+            disc = wd * wd - (wx * wx + wy * wy) + radius * radius
+            tau = -wd + math.sqrt(max(disc, 0.0))
+            if disc >= 0.0 and tau <= lengths[k]:
+                width = rem + max(tau, 0.0)
+                break
+            rem = rem + lengths[k]
+        out.append(rem if width is None else width)
+    return out[0], out[1]
+
+
+def _drop(sd: float, rho: float, height: float) -> float:
+    return max(abs(sd - rho), abs(sd - rho - height))
+
+
+def _within(g: _Geom, nx: float, ny: float, sd: float, s: float, arc: float, direction: int, rho: float,
+            height: float, reach: float) -> bool:
+    """``law_capture_arcs._within`` for one robot."""
+    _, _, k_far, _ = _boundary_at(g, s + direction * max(arc - 1e-9, 0.0))
+    fx, fy = g.nx[k_far], g.ny[k_far]
+    turn = math.atan2(nx * fy - ny * fx, nx * fx + ny * fy)
+    theta = (direction * turn) % _TWO_PI
+    along = arc + max(sd, 0.0) * theta
+    drop = _drop(sd, rho, height)
+    return along * along + drop * drop <= reach * reach
+
+
+def _within_via_vertex(g: _Geom, nx: float, ny: float, sd: float, s: float, arc: float, direction: int,
+                       rho: float, height: float, reach: float) -> bool:
+    """``law_capture_arcs._within_via_vertex`` for one robot."""
+    kk = g.k
+    s = s % g.perimeter
+    k = min(max(bisect_right(g.starts, s) - 1, 0), kk - 1)
+    offset = s - g.starts[k]
+    if direction > 0:
+        if offset <= 0.0:
+            v_idx, to_v = k, 0.0
+        else:
+            v_idx, to_v = (k + 1) % kk, g.lengths[k] - offset
+        after = v_idx
+    else:
+        v_idx, to_v, after = k, offset, (k - 1) % kk
+    if not (arc > to_v and sd > 0.0):
+        return False
+    bx, by, _, _ = _boundary_at(g, s)
+    lift = max(sd, 0.0)
+    r_v = math.hypot(bx + lift * nx - g.vx[v_idx], by + lift * ny - g.vy[v_idx])
+    past = max(arc - to_v, 0.0)
+    h = rho + height
+    v_q = math.sqrt(past * past + h * h) if past <= g.lengths[after] else past + h
+    drop = _drop(sd, rho, height)
+    m = min(arc, to_v)
+    before = math.sqrt(m * m + drop * drop)
+    return max(before, r_v + v_q) <= reach
+
+
+def _sees_blockers(g: _Geom, nx: float, ny: float, sd: float, s: float, x: float, direction: int, radius: float,
+                   rho: float, height: float, reach: float) -> bool:
+    """``law_capture_arcs.sees_blockers`` for one robot."""
+    px, py, edge, offset = _boundary_at(g, s + x)
+    ahead, behind = _half_widths(g, edge, offset, px, py, radius)
+    far, near = (ahead, behind) if direction > 0 else (behind, ahead)
+    arc = abs(x) + far
+    if not (_within(g, nx, ny, sd, s, arc, direction, rho, height, reach)
+            or _within_via_vertex(g, nx, ny, sd, s, arc, direction, rho, height, reach)):
+        return False
+    pnx, pny = g.nx[edge], g.ny[edge]
+    return (_within(g, pnx, pny, sd, s + x, near, -direction, rho, height, reach)
+            or _within_via_vertex(g, pnx, pny, sd, s + x, near, -direction, rho, height, reach))
+
+
+def _nearest_free(arcs: list[tuple[float, float]], right: bool) -> float:
+    """Hop over the chained blocked arcs ``(lo, hi)`` from 0 to the nearest free point on one side."""
+    x = 0.0
+    for _ in range(len(arcs) + 1):  # each arc covers at most once (x passes its end): ends in len + 1 rounds
+        if right:
+            ends = [hi for lo, hi in arcs if lo < x < hi]
+            if not ends:
+                break
+            x = max(x, max(ends))
+        else:
+            ends = [lo for lo, hi in arcs if lo < x < hi]
+            if not ends:
+                break
+            x = min(x, min(ends))
+    return x
+
+
+def _sign(v: float) -> float:
+    return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else v)
+
+
+def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_attached: Any,
+                            hull: Hull, params: FieldParams, trace: dict[str, Any] | None = None) -> tuple[float, float]:
+    """Row 0 of ``law.velocities(vstack([own, neighbours]), [False, *neighbours_attached], hull, params)``.
+
+    Args:
+        law: the capture law (its options).
+        own: (2,) the free robot's position [m], barge body frame.
+        neighbours: (M, 2) the other robots' positions [m]; ``neighbours_attached`` (M,) their attached flags.
+        hull, params: as for the batch.
+        trace: if given, filled with the intermediate values that :class:`~tugswarm.core.law_capture.Plan`
+            holds for row 0 (``s``, ``clearance``, ``free_here``, ``x_right``, ``x_left``, ``delta``,
+            ``nominal``; ``verified_right`` and ``verified_left`` when blocked) and ``yielded``, so a
+            test can say where the two forms part.
+
+    Returns:
+        ``(u_x, u_y)`` [m/s].
+
+    Raises:
+        ValueError: naming ``positions`` when a coordinate is not finite (as the batch's pair search).
+    """
+    g = _geom(hull)
+    rho = params.robot_radius
+    c_safe, landing, lane, claim = law.spacing(params)
+    perimeter = g.perimeter
+    px, py = float(own[0]), float(own[1])
+    nbrs = [(float(a), float(b)) for a, b in (neighbours.tolist() if hasattr(neighbours, "tolist") else neighbours)]
+    flags = [bool(f) for f in (neighbours_attached.tolist() if hasattr(neighbours_attached, "tolist")
+                               else neighbours_attached)]
+    if not all(math.isfinite(v) for v in (px, py, *(c for xy in nbrs for c in xy))):
+        raise ValueError("positions: must be finite (found NaN or inf)")
+
+    q0x, q0y, on_edge0, n0x, n0y, sd, edge0, offset0, s0 = _project(hull, g, px, py)
+    e = sd - rho
+
+    # neighbours within range, in row order: (n_x, n_y, clearance, attached, e_j, projection)
+    near: list[tuple[float, float, float, bool, float, tuple[float, ...]]] = []
+    two_rho, ds = 2.0 * rho, params.ds
+    for (xj, yj), att_j in zip(nbrs, flags):
+        dx, dy = px - xj, py - yj
+        dist = math.sqrt(dx * dx + dy * dy)
+        if not dist - two_rho < ds:
+            continue
+        ux, uy = (dx / dist, dy / dist) if dist > 0.0 else (0.0, 0.0)
+        proj = _project(hull, g, xj, yj)
+        near.append((ux, uy, dist - two_rho, att_j, proj[5] - rho, proj))
+
+    # blocked arcs seen, relative to the own projection; nearest free points both ways
+    arcs = []
+    for _, _, _, att_j, e_j, (qx, qy, _, _, _, _, edge, offset, s_j) in near:
+        if att_j or (e_j < claim and e_j < e):
+            ahead, behind = _half_widths(g, edge, offset, qx, qy, landing)
+            rel = (s_j - s0 + 0.5 * perimeter) % perimeter - 0.5 * perimeter
+            arcs.append((rel - behind, rel + ahead))
+    x_right, x_left = _nearest_free(arcs, True), _nearest_free(arcs, False)
+    free_here = x_right == 0.0 and x_left == 0.0
+
+    if free_here:  # grasp ascent on a free stretch; vertices are the maxima of |rbar|
+        sigma = _sign(q0x * g.tx[edge0] + q0y * g.ty[edge0]) if on_edge0 else 0.0
+        next_right = min((lo for lo, _ in arcs if lo >= 0.0), default=math.inf)
+        next_left = max((hi for _, hi in arcs if hi <= 0.0), default=-math.inf)
+        to_vertex = g.lengths[edge0] - offset0 if sigma > 0 else offset0
+        delta = sigma * min(to_vertex, next_right if sigma > 0 else -next_left)
+    else:  # blocked: nearest verified free end, else the nearer end seen or the own sweep (counter-clockwise)
+        height = law.verify_slack * claim
+        reach = params.neighbour_range
+        ok_r = _sees_blockers(g, n0x, n0y, sd, s0, x_right, +1, landing, rho, height, reach)
+        ok_l = _sees_blockers(g, n0x, n0y, sd, s0, x_left, -1, landing, rho, height, reach)
+        if ok_r and (not ok_l or x_right <= -x_left):
+            delta = x_right
+        elif ok_l:
+            delta = x_left
+        elif e > law.approach_height * lane:
+            delta = x_right if x_right <= -x_left else x_left
+        else:
+            delta = _BIG  # row 0's index is even: counter-clockwise (with or without sweep_by_parity)
+    if math.isinf(delta):
+        delta = math.copysign(_BIG, delta)
+
+    # nominal: to the lane point above the landing point, down the funnel near it
+    aim = _sign(delta) * max(abs(delta) - law.landing_tolerance * params.dmin, 0.0)
+    step = min(max(aim, -lane), lane)
+    e_ref = lane * min(1.0, abs(aim) / (law.funnel * lane))
+    wx = step * -n0y - (e - e_ref) * n0x
+    wy = step * n0x - (e - e_ref) * n0y
+    wn = math.hypot(wx, wy)
+    speed = max(law.gain_per_s * wn, law.dock_speed_mps)
+    if law.speed_limit_mps is not None:
+        speed = min(speed, law.speed_limit_mps)
+    ux0, uy0 = (wx * (speed / wn), wy * (speed / wn)) if wn > 0.0 else (0.0, 0.0)
+    pressed = False
+    if law.yield_margin > 0.0:  # right of way: back off (away and outwards) from a free robot ahead
+        margin = law.yield_margin * (params.dmin + 2.0 * rho)
+        bx, by = n0x, n0y
+        for nx, ny, clear, att_j, e_j, _ in near:
+            if not att_j and e_j < e and clear < c_safe + margin and nx * ux0 + ny * uy0 < 0.0:
+                bx, by, pressed = bx + nx, by + ny, True
+        if pressed:
+            bn = math.hypot(bx, by)
+            bn = bn if bn > 0.0 else 1.0
+            scale = law.gain_per_s * margin
+            ux0, uy0 = bx / bn * scale, by / bn * scale
+
+    if trace is not None:
+        trace.update(s=s0, clearance=e, free_here=free_here, x_right=x_right, x_left=x_left, delta=delta,
+                     nominal=(ux0, uy0), yielded=law.yield_margin > 0.0 and pressed)
+        if not free_here:
+            trace.update(verified_right=ok_r, verified_left=ok_l)
+    # the safety half-planes a . u >= b, in the batch's order: neighbours, hull, workspace wall
+    alpha = law.alpha_per_s
+    cons = [(nx, ny, -alpha * (1.0 if att_j else 0.5) * (clear - c_safe)) for nx, ny, clear, att_j, _, _ in near]
+    cons.append((n0x, n0y, -(alpha * max(e, 0.0) + law.dock_speed_mps)))
+    rn = math.hypot(px, py)
+    rd = rn if rn > 0.0 else 1.0
+    cons.append((-px / rd, -py / rd, -alpha * max(params.workspace_radius - rn - rho, 0.0)))
+    ux, uy = _safety_filter(ux0, uy0, cons, law.passes)
+    if law.speed_limit_mps is not None:
+        sp = math.hypot(ux, uy)
+        if sp > law.speed_limit_mps:
+            f = law.speed_limit_mps / sp
+            ux, uy = ux * f, uy * f
+    return ux, uy
+
+
+def _safety_filter(ux: float, uy: float, cons: list[tuple[float, float, float]], passes: int) -> tuple[float, float]:
+    """``law_capture.safety_filter`` for one robot: exact QP by enumeration (cyclic projection as the
+    fallback), then the exact scale-back."""
+    if any(ax * ux + ay * uy < b for ax, ay, b in cons):
+        gx, gy = ux, uy
+        for _ in range(passes):
+            for ax, ay, b in cons:
+                fix = max(b - (ax * gx + ay * gy), 0.0)
+                gx, gy = gx + fix * ax, gy + fix * ay
+        ux, uy = _exact_qp(ux, uy, cons, (gx, gy))
+    lam = 1.0
+    for ax, ay, b in cons:
+        dot = ax * ux + ay * uy
+        if dot < b - 1e-12:  # dot may be 0 (a neighbour exactly on top): then b > 0, numpy's b / dot = +-inf
+            lam = min(lam, b / dot if dot != 0.0 else math.copysign(math.inf, dot))
+    lam = min(max(lam, 0.0), 1.0)
+    return ux * lam, uy * lam
+
+
+def _exact_qp(u0x: float, u0y: float, cons: list[tuple[float, float, float]],
+              fallback: tuple[float, float]) -> tuple[float, float]:
+    """``law_capture._exact_qp`` for one robot: the same candidates in the same order, the first cheapest
+    feasible one."""
+    reach = math.hypot(u0x, u0y) + 1e-12
+    live = []
+    for ax, ay, b in cons:
+        gap = b - (ax * u0x + ay * u0y)
+        if -gap <= reach:
+            live.append((ax, ay, b, gap))
+    cands = [(u0x, u0y)]
+    cands += [(u0x + max(gap, 0.0) * ax, u0y + max(gap, 0.0) * ay) for ax, ay, _, gap in live]
+    for i, (a1x, a1y, b1, _) in enumerate(live):
+        for a2x, a2y, b2, _ in live[i + 1:]:
+            det = a1x * a2y - a1y * a2x
+            if abs(det) > 1e-12:
+                cands.append(((b1 * a2y - b2 * a1y) / det, (a1x * b2 - a2x * b1) / det))
+    best, best_cost = fallback, math.inf
+    for cx, cy in cands:  # cost first (cheap): the first feasible candidate of least cost, as argmin
+        dx, dy = cx - u0x, cy - u0y
+        cost = dx * dx + dy * dy
+        if (cost < best_cost and math.isfinite(cx) and math.isfinite(cy)
+                and all(ax * cx + ay * cy - b >= -1e-12 for ax, ay, b, _ in live)):
+            best, best_cost = (cx, cy), cost
+    return best
