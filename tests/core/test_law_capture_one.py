@@ -24,7 +24,8 @@ from tests.helpers import make_config
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
 from tugswarm.core.law_capture import CaptureLaw
-from tugswarm.core.law_capture_arcs import boundary_at
+from tugswarm.core import law_capture_arcs as arcs
+from tugswarm.core.law_capture_arcs import arc_coordinates, blocked_half_widths, boundary_at, sees_blockers
 from tugswarm.core.law_capture_one import capture_velocity_of_one
 from tugswarm.core.laws import OneRobotLaw, make_law, velocity_of_one
 
@@ -50,7 +51,8 @@ LAWS = {
     "no-yield-no-band": CaptureLaw(yield_margin=0.0, landing_tolerance=0.0),
     "wide-lane": CaptureLaw(lane_factor=1.8, landing_margin=0.1, claim_fraction=0.7, passes=1),
 }
-KINDS = ("random", "inside", "corner", "attached", "both_sides", "alone", "landing", "range_edge", "crowd")
+KINDS = ("random", "inside", "corner", "attached", "both_sides", "symmetric", "level", "arc_end", "alone", "landing",
+         "range_edge", "crowd", "wall")
 
 
 def _at(hull: Hull, s: float, height: float) -> np.ndarray:
@@ -102,6 +104,33 @@ def scene(kind: str, seed: int, hull: Hull, params: FieldParams, law: CaptureLaw
         offsets += [o + np.sign(o) * pitch * rng.uniform(0.8, 1.1) for o in offsets if rng.random() < 0.5]
         nbrs = np.array([_at(hull, s0 + o, rho + rng.uniform(0.0, 0.9) * claim) for o in offsets])
         return own, nbrs, rng.random(len(nbrs)) < 0.5
+    if kind == "symmetric":  # a blocker right below, mid-edge: both free ends exactly D away (a tie)
+        k = int(rng.integers(len(hull.vertices)))
+        s_mid = float(np.concatenate(([0.0], np.cumsum(hull.edge_lengths)[:-1]))[k]) + 0.5 * hull.edge_lengths[k]
+        own = _at(hull, s_mid, rho + rng.uniform(0.5, 1.2) * lane)
+        nbr = _at(hull, s_mid, rho + rng.uniform(0.0, 0.9) * claim)
+        return own, nbr.reshape(1, 2), rng.random(1) < 0.5
+    if kind == "level":  # neighbours at exactly the own clearance (an axis-aligned edge): ties in the order
+        y_top = float(hull.vertices[:, 1].max())
+        xs = hull.vertices[hull.vertices[:, 1] == y_top, 0]
+        if len(xs) < 2:  # no horizontal top edge: any robots at one height
+            xs = np.array([-0.5, 0.5])
+        h = rho + rng.uniform(0.0, 1.0) * claim
+        m = int(rng.integers(1, 4))
+        x = rng.uniform(xs.min(), xs.max(), m + 1)
+        return np.array([x[0], y_top + h]), np.column_stack((x[1:], np.full(m, y_top + h))), rng.random(m) < 0.3
+    if kind == "arc_end":  # high in the lane just inside one end of an attached robot's blocked arc, where
+        # the far end's check passes and the check back from it (sees_blockers' second half) decides
+        s_a = s0
+        sign = 1.0 if rng.random() < 0.5 else -1.0
+        # (the heights at which that happens on these hulls, found by scanning: about 1.2-1.5 lanes, 0.9-1.3
+        # with the wide lane; a test below checks that some scenes do depend on the back check)
+        height = rng.uniform(1.2, 1.5) if law.lane_factor < 1.5 else rng.uniform(0.9, 1.3)
+        own = _at(hull, s_a + sign * pitch * rng.uniform(0.5, 1.0), rho + height * lane)
+        nbrs = [_at(hull, s_a, rho + rng.uniform(0.0, 0.03))]
+        if rng.random() < 0.5:
+            nbrs.append(_at(hull, s_a - sign * pitch * rng.uniform(1.0, 1.1), rho + rng.uniform(0.0, 0.03)))
+        return own, np.array(nbrs), np.ones(len(nbrs), dtype=bool)
     if kind == "alone":
         own = _at(hull, s0, rng.uniform(-0.3, 3.0) * lane) if rng.random() < 0.7 else rng.uniform(-5.0, 5.0, 2)
         return own, np.zeros((0, 2)), np.zeros(0, dtype=bool)
@@ -131,6 +160,13 @@ def scene(kind: str, seed: int, hull: Hull, params: FieldParams, law: CaptureLaw
         if rng.random() < 0.2:
             nbrs[0] = own  # a neighbour exactly on top of the robot
         return own, nbrs, rng.random(m) < 0.3
+    if kind == "wall":  # at the workspace wall, yielding outwards to a free robot just inside it
+        c_safe = law.spacing(params)[0]
+        a = rng.uniform(0.0, 2 * math.pi)
+        rhat = np.array([math.cos(a), math.sin(a)])
+        own = rhat * (params.workspace_radius - rho - rng.uniform(-0.05, 0.1))
+        nbr = own - (2 * rho + c_safe + rng.uniform(0.0, 0.2) * pitch) * (rhat + rng.normal(0.0, 0.3, 2))
+        return own, nbr.reshape(1, 2), np.array([rng.random() < 0.2])
     raise ValueError(f"kind: unknown scene kind {kind!r}")
 
 
@@ -174,13 +210,31 @@ def test_one_robot_form_equals_row_0_of_the_batch(seed: int, kind: str, hull: st
              f"kind={kind} seed={seed} hull={hull} params={params} law={law}")
 
 
+def _back_check_decides(law: CaptureLaw, own: np.ndarray, hull: Hull, params: FieldParams, x: float,
+                        direction: int) -> bool:
+    """The free point ``x`` passes the far end's bound of ``sees_blockers`` but fails its check back from the
+    point (its second half): the rare case that only "arc_end" scenes reach often."""
+    proj = hull.closest_boundary_points(own.reshape(1, 2))
+    s, _, _ = arc_coordinates(hull, proj.point, proj.on_edge, proj.index)
+    _, landing, _, claim = law.spacing(params)
+    rho, reach, height = params.robot_radius, params.neighbour_range, law.verify_slack * claim
+    sd = proj.signed_distance
+    point, edge, offset = boundary_at(hull, s + x)
+    ahead, behind = blocked_half_widths(hull, edge, offset, point, landing)
+    arc = abs(x) + (ahead if direction > 0 else behind)
+    forward = (arcs._within(hull, proj.normal, sd, s, arc, direction, rho, height, reach)  # noqa: SLF001
+               | arcs._within_via_vertex(hull, proj.normal, sd, s, arc, direction, rho, height, reach))  # noqa: SLF001
+    full = sees_blockers(hull, proj.normal, sd, s, np.array([x]), direction, landing, rho, height, reach)
+    return bool(forward[0] and not full[0])
+
+
 def test_the_seeded_sweep_reaches_every_branch_of_the_law() -> None:
     """A fixed sweep of every kind x hull, checked for equality, counting the branches row 0 took."""
     seen: Counter[str] = Counter()
     law_names = sorted(LAWS)
     for kind in KINDS:
         for h, hull_name in enumerate(sorted(HULLS)):
-            for seed in range(6):
+            for seed in range(20 if kind == "arc_end" else 6):
                 law_name = law_names[(seed + h) % len(law_names)]
                 law, params = LAWS[law_name], PARAMS[sorted(PARAMS)[seed % len(PARAMS)]]
                 hull = HULLS[hull_name]
@@ -201,7 +255,16 @@ def test_the_seeded_sweep_reaches_every_branch_of_the_law() -> None:
                 seen["safety filter binds"] += not np.allclose(t["batch"], t["nominal"], rtol=0.0, atol=1e-12)
                 seen["attached neighbour"] += bool(att.any())
                 seen["alone"] += len(nbrs) == 0
-    assert all(seen[k] >= 3 for k in seen) and len(seen) == 12, f"branches reached: {dict(seen)}"
+                rn = float(np.hypot(*own))
+                wall_b = -law.alpha_per_s * max(params.workspace_radius - rn - params.robot_radius, 0.0)
+                seen["the workspace wall binds"] += (not np.allclose(t["batch"], t["nominal"], atol=1e-12)
+                                                     and abs(float(-own @ t["batch"]) / rn - wall_b) < 1e-9)
+                seen["tie between the free ends"] += not t["free_here"] and t["x_right"] == -t["x_left"]
+                if kind == "arc_end" and not t["free_here"]:
+                    seen["the check back from the free end decides"] += (
+                        _back_check_decides(law, own, hull, params, t["x_right"], +1)
+                        or _back_check_decides(law, own, hull, params, t["x_left"], -1))
+    assert all(seen[k] >= 3 for k in seen) and len(seen) == 15, f"branches reached: {dict(seen)}"
 
 
 def test_the_law_offers_the_one_robot_form_and_velocity_of_one_uses_it() -> None:
