@@ -57,7 +57,8 @@ class CoreTuning:
     command_retry_s: float = 2.0
     """A mode/arm request not reflected in the heartbeat is repeated after this [s]."""
     mode_confirm_s: float = 5.0
-    """Modes we requested this recently are ours when the heartbeat shows them (not a human's) [s]."""
+    """Modes we requested this recently are ours when the heartbeat shows them (not a human's) [s]; the mode
+    we requested last is ours at any age."""
     max_distance_m: float = 10_000.0
     """Own, barge and neighbour positions farther than this from the fleet origin are absurd [m]."""
     max_speed_mps: float = 20.0
@@ -184,7 +185,13 @@ class TugCore:
         prev, self._hb = self._hb, hb
         if prev is None or self.phase not in CONTROLLING or self._override is not None:
             return
+        # Ours: the mode we last requested, however late the heartbeat confirming it comes (after a quiet
+        # link the core stops retrying, so the confirmation may come long after the request), and any
+        # earlier request of the last mode_confirm_s (a heartbeat lagging behind our own quick changes).
+        # Anything else, a mode we never asked for or a change away from our last request, is a human's.
         ours = {mode for t, mode in self._requests if hb.t - t <= self.tuning.mode_confirm_s}
+        if self._requests:
+            ours.add(self._requests[-1][1])
         if hb.mode != prev.mode and hb.mode not in ours:
             self._override = f"mode changed to {hb.mode_name} by someone else"
         elif prev.armed and not hb.armed and not (self._arm_request is not None and not self._arm_request[1]):
