@@ -323,13 +323,17 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
 def _safety_filter(ux: float, uy: float, cons: list[tuple[float, float, float]], passes: int) -> tuple[float, float]:
     """``law_capture.safety_filter`` for one robot: exact QP by enumeration (cyclic projection as the
     fallback), then the exact scale-back."""
-    if any(ax * ux + ay * uy < b for ax, ay, b in cons):
-        gx, gy = ux, uy
-        for _ in range(passes):
-            for ax, ay, b in cons:
-                fix = max(b - (ax * gx + ay * gy), 0.0)
-                gx, gy = gx + fix * ax, gy + fix * ay
-        ux, uy = _exact_qp(ux, uy, cons, (gx, gy))
+    for ax, ay, b in cons:
+        if ax * ux + ay * uy < b:
+            found = _exact_qp(ux, uy, cons)
+            if found is None:  # the batch's fallback (computed there for every hard row, used only here)
+                for _ in range(passes):
+                    for ax, ay, b in cons:
+                        fix = max(b - (ax * ux + ay * uy), 0.0)
+                        ux, uy = ux + fix * ax, uy + fix * ay
+            else:
+                ux, uy = found
+            break
     lam = 1.0
     for ax, ay, b in cons:
         dot = ax * ux + ay * uy
@@ -339,10 +343,9 @@ def _safety_filter(ux: float, uy: float, cons: list[tuple[float, float, float]],
     return ux * lam, uy * lam
 
 
-def _exact_qp(u0x: float, u0y: float, cons: list[tuple[float, float, float]],
-              fallback: tuple[float, float]) -> tuple[float, float]:
+def _exact_qp(u0x: float, u0y: float, cons: list[tuple[float, float, float]]) -> tuple[float, float] | None:
     """``law_capture._exact_qp`` for one robot: the same candidates in the same order, the first cheapest
-    feasible one."""
+    feasible one (None: none is feasible, the caller falls back)."""
     reach = math.hypot(u0x, u0y) + 1e-12
     live = []
     for ax, ay, b in cons:
@@ -356,11 +359,16 @@ def _exact_qp(u0x: float, u0y: float, cons: list[tuple[float, float, float]],
             det = a1x * a2y - a1y * a2x
             if abs(det) > 1e-12:
                 cands.append(((b1 * a2y - b2 * a1y) / det, (a1x * b2 - a2x * b1) / det))
-    best, best_cost = fallback, math.inf
-    for cx, cy in cands:  # cost first (cheap): the first feasible candidate of least cost, as argmin
+    # argmin's answer: the feasible candidate of least cost, the first of equal ones; so try them by (cost, order)
+    costs = []
+    for i, (cx, cy) in enumerate(cands):
         dx, dy = cx - u0x, cy - u0y
         cost = dx * dx + dy * dy
-        if (cost < best_cost and math.isfinite(cx) and math.isfinite(cy)
-                and all(ax * cx + ay * cy - b >= -1e-12 for ax, ay, b, _ in live)):
-            best, best_cost = (cx, cy), cost
-    return best
+        if math.isfinite(cost):
+            costs.append((cost, i))
+    costs.sort()
+    for _, i in costs:
+        cx, cy = cands[i]
+        if all(ax * cx + ay * cy - b >= -1e-12 for ax, ay, b, _ in live):
+            return cx, cy
+    return None
