@@ -24,7 +24,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from tugswarm.core.field_params import FieldParams
 
@@ -165,6 +164,10 @@ def candidate_pairs(
         return empty, empty
     found = None if n < _TREE_BELOW else _grid_candidates(x, y, cut, groups)
     if found is None:
+        # imported here: scipy.spatial is ~9 MB resident, and a tug daemon never searches pairs (its core
+        # evaluates one robot)
+        from scipy.spatial import cKDTree
+
         sx = x if groups is None else x + groups * (float(np.ptp(x)) + 4.0 * cut + 1.0)
         tree = cKDTree(np.column_stack((sx, y)), balanced_tree=False, compact_nodes=False)
         raw = tree.query_pairs(cut, output_type="ndarray")  # rows (i, j) with i < j

@@ -54,9 +54,9 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 from scipy.special import chdtri
 
+from tugswarm.core.filterpy_import import ExtendedKalmanFilter  # filterpy's, without scipy.stats (memory)
 from tugswarm.core.kalman_floats import cv_update, small_inverse
 from tugswarm.core.process_models import BARGE_MODEL, CV_MODEL, OWN_MODEL, Model
 
