@@ -55,3 +55,22 @@ def test_own_index_renumbers_row_0_only() -> None:
     assert law.for_robot(3) == CaptureLaw(own_index=3) and law.for_robot(3).own_index == 3
     with pytest.raises(ValueError, match="own_index"):
         CaptureLaw(own_index=-1)
+
+
+@pytest.mark.parametrize("index", [0, 1, 4, 7])
+def test_the_one_robot_form_follows_own_index_like_the_batch_row_0(index: int) -> None:
+    """What the daemon evaluates (CaptureLaw.velocity_of_one, law_capture_one.py) is the batch's row 0 for
+    any own_index, in the blind scene (where the parity decides) and in random scenes round the barge."""
+    law = CaptureLaw().for_robot(index)
+    own, nbrs = _blind_lane_scene(law)
+    scenes = [(own, nbrs, np.ones(len(nbrs), dtype=bool))]
+    rng = np.random.default_rng(index)
+    while len(scenes) < 40:
+        pts = rng.uniform(-3.0, 3.0, size=(7, 2))
+        pts = pts[CFG.hull.signed_distance(pts) > CFG.field.robot_radius + 0.01]
+        if len(pts) >= 2:
+            scenes.append((pts[0], pts[1:], rng.random(len(pts) - 1) < 0.4))
+    for own, nbrs, att in scenes:
+        batch = law.velocities(np.vstack([own, nbrs]), np.concatenate([[False], att]), CFG.hull, CFG.field)[0]
+        one = law.velocity_of_one(own, nbrs, att, CFG.hull, CFG.field)
+        np.testing.assert_allclose(one, batch, rtol=1e-9, atol=1e-12)

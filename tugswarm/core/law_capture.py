@@ -58,6 +58,7 @@ from tugswarm.core.field_batch import neighbour_pairs
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
 from tugswarm.core.law_capture_arcs import arc_coordinates, blocked_half_widths, boundary_at, edge_starts, sees_blockers
+from tugswarm.core.law_capture_one import capture_velocity_of_one
 from tugswarm.core.laws import LAWS, grouped_pairs, register_law, saturate
 
 __all__ = ["CaptureLaw", "Plan"]
@@ -307,6 +308,12 @@ class CaptureLaw:
         u[att] = 0.0
         return u
 
+    def velocity_of_one(self, own: NDArray[np.float64], neighbours: NDArray[np.float64],
+                        neighbours_attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
+                        field: tuple[float, NDArray[np.float64]] | None = None) -> NDArray[np.float64]:
+        """:class:`~tugswarm.core.laws.OneRobotLaw`: row 0 of :meth:`velocities` (own robot first, never
+        attached) on Python floats (``law_capture_one.py``: ~0.1 ms, not milliseconds); ``field`` is unused."""
+        return np.array(capture_velocity_of_one(self, own, neighbours, neighbours_attached, hull, params))
 
     def _better_vertex(self, hull: Hull, s: NDArray[np.float64], delta: NDArray[np.float64], free_here: NDArray[np.bool_],
                        go_r: NDArray[np.bool_], ok_l: NDArray[np.bool_], x_right: NDArray[np.float64],
