@@ -5,21 +5,23 @@ from __future__ import annotations
 
 import numpy as np
 
+from tugswarm.config import load_config
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
 from tugswarm.core.law_capture import CaptureLaw
 from tugswarm.core.swarm import SwarmParams, simulate
+from tugswarm.study import start_positions, swarm_params
 
 TUGS = FieldParams(ds=1.5, dmin=0.2, nu=5000.0, kappa=2.0, k=0.15, workspace_radius=8.0, robot_radius=0.25)
 BARGE = Hull.rectangle(2.2, 0.8)  # configs/scenarios/fleet6.toml
 SIM = SwarmParams(dt_s=0.05, horizon_s=40.0, capture_tolerance_m=0.05, speed_limit_mps=0.3)
 
 
-def _land(law: CaptureLaw, starts: list[list[float]], attached: int = 0):  # noqa: ANN202
+def _land(law: CaptureLaw, starts: list[list[float]], attached: int = 0, params: FieldParams = TUGS):  # noqa: ANN202
     """Simulate from ``starts``; the first ``attached`` robots start attached (they hold)."""
     p = np.array(starts, dtype=float)
     limits = np.where(np.arange(len(p)) < attached, 0.0, 0.3)
-    return simulate(p, BARGE, TUGS, law, SIM, speed_limit_mps=limits)
+    return simulate(p, BARGE, params, law, SIM, speed_limit_mps=limits)
 
 
 def test_a_lone_tug_landing_at_a_corner_turns_round_it_to_the_diagonal() -> None:
@@ -39,14 +41,28 @@ def test_a_lone_tug_landing_at_a_corner_turns_round_it_to_the_diagonal() -> None
     assert np.degrees(abs(np.arctan2(direction[1], direction[0]) - np.arctan2(0.4, 1.1))) < 16.0
 
 
-def test_a_free_vertex_on_the_landing_stretch_beats_a_chain_end_mid_edge() -> None:
+def test_a_verified_free_vertex_on_the_landing_stretch_beats_a_chain_end_mid_edge() -> None:
     """Robot 0 holds at the top-right corner (its blocked arc reaches 0.7 along the top edge); robot 1 arrives
     over the middle of the top edge. Its nearest landing point is the end of that blocked arc (|rbar| 0.57);
-    the top-left vertex (|rbar| 1.17), free and within sight, is where it should land."""
+    the top-left vertex (|rbar| 1.17) is free, and with a 3 m range the robot can verify it: it lands there.
+    With fleet6's own 1.5 m range it cannot, and lands at the chain end as before."""
     starts = [[1.28, 0.58], [0.3, 1.8]]
-    best = _land(CaptureLaw(), starts, attached=1)
-    nearest = _land(CaptureLaw(vertex_gain=None), starts, attached=1)
+    far = FieldParams(ds=3.0, dmin=0.2, nu=5000.0, kappa=2.0, k=0.15, workspace_radius=8.0, robot_radius=0.25)
+    best = _land(CaptureLaw(), starts, attached=1, params=far)
+    nearest = _land(CaptureLaw(vertex_gain=None), starts, attached=1, params=far)
+    short = _land(CaptureLaw(), starts, attached=1)
+    assert short.attached.all() and short.final_positions[0, 1, 0] > 0.0
     assert best.attached.all() and nearest.attached.all()
     assert nearest.final_positions[0, 1, 0] > 0.0  # by the chain end, right of the middle
     assert best.final_positions[0, 1, 0] < -1.0  # at the top-left corner
     assert np.hypot(*best.final_positions[0, 1]) > 1.39
+
+
+def test_an_unverified_vertex_does_not_make_a_robot_chatter() -> None:
+    """configs/scenarios/ship.toml, trial 89 of 1000 (seed 1): with the vertex taken on sight alone, robot 15
+    shuttled between x = -0.040 and -0.025 over the top edge for the whole 120 s (a blocker 1.00 m away came
+    into range and left it every other step). With verification it attaches with the rest."""
+    cfg = load_config("configs/scenarios/ship.toml")
+    start = start_positions(cfg, 1000, 1)[89]
+    res = simulate(start, cfg.hull, cfg.field, CaptureLaw(), swarm_params(cfg))
+    assert res.attached.all() and res.collisions.sum() == 0

@@ -134,8 +134,8 @@ class CaptureLaw:
     clockwise if odd: half the fleet searches each way, and a robot's direction never changes (it is its
     identity, not its state). False: every blind robot goes counter-clockwise."""
     vertex_gain: float | None = 0.3
-    """Land at a free vertex seen on the landing stretch instead of its nearest end when the vertex's ``|rbar|``
-    is higher by more than this fraction (:meth:`_better_vertex`); None = the nearest end always."""
+    """Land at a verified free vertex of the landing stretch instead of its nearest end when the vertex's
+    ``|rbar|`` is higher by more than this fraction (:meth:`_better_vertex`); None = the nearest end always."""
     corner_steer: bool = True
     """Disc robots landing at a vertex turn round it to the contact farthest from the origin
     (:meth:`_corner_turn`); False: they stop where they enter the vertex's normal cone."""
@@ -247,7 +247,7 @@ class CaptureLaw:
         delta = np.where(free_here, ascent, escape)
         if self.vertex_gain is not None:
             delta = self._better_vertex(hull, s, delta, free_here, go_r, ok_l, x_right, x_left, next_left, next_right,
-                                        bm, lo, hi, params.neighbour_range)
+                                        bm, lo, hi, params.neighbour_range, normal, sd, landing, rho, height)
         delta = np.nan_to_num(delta, posinf=_BIG, neginf=-_BIG)
         reach_delta = delta
         if self.corner_steer and rho > 0.0:
@@ -319,14 +319,20 @@ class CaptureLaw:
                        go_r: NDArray[np.bool_], ok_l: NDArray[np.bool_], x_right: NDArray[np.float64],
                        x_left: NDArray[np.float64], next_left: NDArray[np.float64], next_right: NDArray[np.float64],
                        bm: NDArray[np.int64], lo: NDArray[np.float64], hi: NDArray[np.float64],
-                       reach: float) -> NDArray[np.float64]:
+                       reach: float, normal: NDArray[np.float64], sd: NDArray[np.float64], landing: float, rho: float,
+                       height: float) -> NDArray[np.float64]:
         """A free vertex seen on the landing stretch instead of a much poorer chain end (grasp, third priority).
 
         The landing stretch is the free stretch the robot lands on: round its projection when it is free
         there, else beyond the verified end it heads for. Its local maxima of ``|rbar|`` are its vertices and
         its ends; the ascent (or escape) picks the nearest one, which may be a chain end in the middle of a
         long edge, ``|rbar|`` well below a free vertex a little further on. The best vertex of the stretch
-        within ``reach`` of arc replaces it when its ``|rbar|`` is higher by more than :attr:`vertex_gain`.
+        within ``reach`` of arc replaces it when its ``|rbar|`` is higher by more than :attr:`vertex_gain`
+        and the robot *verifies* it (``sees_blockers``, as an escape end): a verified point stays verified on
+        the way, so the choice does not chatter. (Taken on what the robot merely saw, a blocker just out of
+        range of the vertex came into range after one step, the robot turned back to the other end of the
+        stretch, lost the blocker from range and turned again: a 2-step cycle that left one ship trial of
+        1000 with a robot free for the whole 120 s.)
         """
         n, perimeter = len(s), hull.perimeter
         beyond_r, beyond_l = np.full(n, np.inf), np.full(n, -np.inf)
@@ -349,6 +355,12 @@ class CaptureLaw:
         pt, _, _ = boundary_at(hull, s + np.where(finite, delta, 0.0))
         base = np.hypot(pt[:, 0], pt[:, 1])
         better = finite & np.isfinite(best) & (best > base * (1.0 + self.vertex_gain))
+        if better.any():
+            x0 = np.where(better, x, 0.0)
+            seen = np.where(x0 >= 0.0,
+                            sees_blockers(hull, normal, sd, s, x0, +1, landing, rho, height, reach),
+                            sees_blockers(hull, normal, sd, s, x0, -1, landing, rho, height, reach))
+            better &= seen
         return np.where(better, x, delta)
 
     def _corner_turn(self, hull: Hull, s: NDArray[np.float64], delta: NDArray[np.float64], normal: NDArray[np.float64],

@@ -199,9 +199,10 @@ def _angle(ax: float, ay: float, bx: float, by: float) -> float:
 
 
 def _better_vertex(g: _Geom, s: float, delta: float, stretch: tuple[float, float], reach: float,
-                   gain: float) -> float:
+                   gain: float, sight: tuple[float, float, float, float, float, float]) -> float:
     """``CaptureLaw._better_vertex`` for one robot: the best vertex strictly inside the landing stretch
-    ``(a, b)`` and within ``reach`` of arc, if its ``|rbar|`` beats the landing point's by more than ``gain``."""
+    ``(a, b)`` and within ``reach`` of arc, if its ``|rbar|`` beats the landing point's by more than ``gain``
+    and the robot verifies it; ``sight`` = ``(n_x, n_y, sd, D, rho, height)`` for ``_sees_blockers``."""
     a, b = stretch
     perimeter = g.perimeter
     best, x = -math.inf, 0.0
@@ -214,7 +215,11 @@ def _better_vertex(g: _Geom, s: float, delta: float, stretch: tuple[float, float
     if math.isinf(best):
         return delta
     bx, by, _, _ = _boundary_at(g, s + delta)
-    return x if best > math.hypot(bx, by) * (1.0 + gain) else delta
+    if not best > math.hypot(bx, by) * (1.0 + gain):
+        return delta
+    nx, ny, sd, radius, rho, height = sight
+    seen = _sees_blockers(g, nx, ny, sd, s, x, +1 if x >= 0.0 else -1, radius, rho, height, reach)
+    return x if seen else delta
 
 
 def _corner_turn(g: _Geom, s: float, delta: float, nx: float, ny: float, on_edge: bool) -> float:
@@ -329,7 +334,8 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
             number = 0 if law.own_index is None else law.own_index
             delta = -_BIG if law.sweep_by_parity and number % 2 == 1 else _BIG
     if stretch is not None and law.vertex_gain is not None and not math.isinf(delta):
-        delta = _better_vertex(g, s0, delta, stretch, params.neighbour_range, law.vertex_gain)
+        delta = _better_vertex(g, s0, delta, stretch, params.neighbour_range, law.vertex_gain,
+                               (n0x, n0y, sd, landing, rho, law.verify_slack * claim))
     if math.isinf(delta):
         delta = math.copysign(_BIG, delta)
     reach_delta = delta
