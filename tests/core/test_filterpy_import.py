@@ -30,7 +30,7 @@ def test_the_core_imports_filterpys_ekf_without_scipy_stats_and_the_filter_still
         import filterpy.kalman.EKF
         from tugswarm.core.kalman import ExtendedKalmanFilter
         assert ExtendedKalmanFilter is filterpy.kalman.EKF.ExtendedKalmanFilter
-        assert "scipy.stats" not in sys.modules and "scipy.spatial" not in sys.modules, "imported at start-up"
+        assert not {"scipy.stats", "scipy.spatial", "scipy.ndimage"} & set(sys.modules), "imported at start-up"
         ekf = ExtendedKalmanFilter(dim_x=2, dim_z=1)
         ekf.x = np.array([0.0, 1.0]); ekf.P = np.eye(2); ekf.R = np.array([[0.5]])
         ekf.F = np.array([[1.0, 0.1], [0.0, 1.0]]); ekf.Q = 0.01 * np.eye(2)
@@ -59,6 +59,19 @@ def test_any_other_attribute_of_filterpy_stats_loads_the_real_module() -> None:
         assert "scipy.stats" in sys.modules and type(sys.modules["filterpy.stats"]).__name__ == "module"
     """)
     assert out.strip() == "0.199471"
+
+
+def test_the_deferred_discrete_bayes_loads_on_use() -> None:
+    out = _run("""
+        import sys
+        import numpy as np
+        import tugswarm.core.kalman
+        import filterpy.discrete_bayes as db
+        assert "scipy.ndimage" not in sys.modules
+        print(db.normalize(np.array([1.0, 3.0])).tolist())
+        assert "scipy.ndimage" in sys.modules
+    """)
+    assert out.strip() == "[0.25, 0.75]"
 
 
 def test_filterpy_imported_first_is_left_alone() -> None:
