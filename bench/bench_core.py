@@ -18,9 +18,11 @@ a shared machine the wall-time tail is mostly time spent waiting for a CPU (the 
 shows how much); the CPU-time tail is what the core itself costs. Each figure printed is the median
 over ``--repeats`` runs of its per-run percentile (one run's p99 on a loaded machine is noisy).
 
-``--law`` picks the control law (default:
-the config's ``paper``); a law without a one-robot path (``laws.velocity_of_one``) is evaluated
-through its batch form with all 9 rows, which is what ``--law capture`` shows.
+``--law`` picks the control law (default: the config's ``paper``). The daemon evaluates the law's
+one-robot form (``laws.velocity_of_one``; ``capture`` has one since issue 4's second pass,
+``law_capture_one.py``); two more rows time the law alone on the kernel's 9 robots: ``law one`` (that
+form, own tug and 8 neighbours) and ``law batch`` (``velocities`` of all 9 rows, what the core ran
+before the one-robot form existed), so their ratio is measured in the same run.
 
 BLAS threads: run daemons (and this bench) with ``OPENBLAS_NUM_THREADS=1``. The core's matrices are
 at most 6x6, far below any size where threads help, and on a machine with 20 daemons on 2 cores a
@@ -51,6 +53,7 @@ from filterpy.kalman import KalmanFilter  # noqa: E402
 from tests.helpers import ScriptedVehicle, barge_pose, make_config, neighbour_state  # noqa: E402
 from tugswarm.core.control import compute  # noqa: E402
 from tugswarm.core.events import Received, Tick  # noqa: E402
+from tugswarm.core.laws import velocity_of_one  # noqa: E402
 from tugswarm.core.messages import FleetCommandKind  # noqa: E402
 from tugswarm.core.modes import Phase  # noqa: E402
 from tugswarm.core.node import TugCore  # noqa: E402
@@ -159,10 +162,28 @@ def bench_baseline(cycles: int) -> _Timer:
     return timer
 
 
+def bench_law(core: TugCore, cycles: int, batch: bool) -> _Timer:
+    """The law alone on the kernel's scene (barge at the origin, yaw 0: body frame = world frame)."""
+    own = np.array(OWN_XY)
+    nbrs = np.array([(x, y) for _, x, y in _ring(0.0)])
+    attached = np.zeros(len(nbrs), dtype=bool)
+    positions, attached_all = np.vstack([own, nbrs]), np.zeros(len(nbrs) + 1, dtype=bool)
+    hull, field, law = core.hull, core.field, core.law
+    timer = _Timer()
+    for _ in range(cycles // 4 if batch else cycles):
+        with timer:
+            if batch:
+                law.velocities(positions, attached_all, hull, field)
+            else:
+                velocity_of_one(law, own, nbrs, attached, hull, field)
+    return timer
+
+
 def _run(cycles: int, law: str) -> dict[str, _Timer]:
     period, core = bench_period(cycles, law)
     kernel = bench_kernel(core, cycles)
-    return {"baseline": bench_baseline(cycles), "kernel": kernel, "period": period}
+    return {"baseline": bench_baseline(cycles), "kernel": kernel, "period": period,
+            "law one": bench_law(core, cycles, False), "law batch": bench_law(core, cycles, True)}
 
 
 def main() -> None:
@@ -172,7 +193,7 @@ def main() -> None:
     parser.add_argument("--law", default="paper", help="control law ([controller] law)")
     args = parser.parse_args()
     runs = [_run(args.cycles, args.law) for _ in range(args.repeats)]
-    names = ("baseline", "kernel", "period")
+    names = ("baseline", "kernel", "period", "law one", "law batch")
     # stats[name] = (wall p50, wall p99, cpu p50, cpu p99), each the median over runs
     stats = {
         name: tuple(statistics.median(v) for v in zip(*(
@@ -194,6 +215,8 @@ def main() -> None:
         print(f"target p99 <= 1000 us, {name}: wall {verdict(w99)}, cpu {verdict(c99)}")
     # 10 periods a second: the core's share of one CPU at the default rates (p50), for the CPU-per-daemon budget
     print(f"core at 10 Hz with {N_NEIGHBOURS} neighbours: {stats['period'][2] * 10 / 1e6 * 100:.1f} % of one core (cpu p50)")
+    print(f"law {args.law} alone, 9 robots: one-robot form {stats['law one'][2]:.1f} us, batch {stats['law batch'][2]:.1f} us "
+          f"(cpu p50; batch / one {stats['law batch'][2] / stats['law one'][2]:.1f}x)")
 
 
 def _load() -> str:
