@@ -9,11 +9,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tugswarm.core.control import ControlParams, body_frame, boat_command, compute, docking_limit, field_velocity, law_velocity
+from tugswarm.core.control import (ControlParams, body_frame, boat_command, compute, delivered_approach_limit, docking_limit,
+                                    field_velocity, law_velocity, limit_turn_near_hull)
 from tugswarm.core.estimator import BargeEstimate, OwnEstimate
 from tugswarm.core.field import potential
 from tugswarm.core.geometry import Hull
-from tugswarm.core.laws import PaperLaw
+from tugswarm.core.laws import PaperLaw, make_law
 from tests.helpers import make_config
 
 CFG = make_config()
@@ -206,3 +207,74 @@ def test_the_paper_law_is_never_capped_by_the_docking_limit() -> None:
         a, _, _ = field_velocity(p, np.zeros((0, 2)), _barge(), HULL, FIELD, LAW, PARAMS)
         b, _, _ = field_velocity(p, np.zeros((0, 2)), _barge(), HULL, FIELD, LAW, ControlParams(vmax_mps=0.3, approach_decel_mps2=None))
         np.testing.assert_array_equal(a, b)
+
+
+def _moving(x: float, y: float, yaw: float, v=(0.0, 0.0), r: float = 0.0) -> OwnEstimate:
+    return OwnEstimate(t=0.0, position_m=np.array([x, y]), velocity_mps=np.array(v, dtype=float), yaw_rad=yaw,
+                       yaw_rate_radps=r, position_cov_m2=np.eye(2) * 1e-4, heading_known=True)
+
+
+DOCK = ControlParams(vmax_mps=0.3, approach_decel_mps2=0.025, dock_speed_mps=0.05)
+ABOVE_TOP = (0.0, 0.35 + 0.25 + 0.05)  # the tug's disc 5 cm above the long side (outward normal +y)
+CAP_AT_5CM = math.sqrt(2 * 0.025 * 0.05) + 0.05
+
+
+def _limit(own: OwnEstimate, speed: float, barge: BargeEstimate | None = None, params: ControlParams = DOCK) -> float:
+    barge = barge or _barge()
+    r = body_frame(own.position_m, barge)
+    bp = HULL.closest_boundary_point(r)
+    return delivered_approach_limit(speed, own, 0.25, bp, bp.signed_distance - 0.25, barge, params)
+
+
+def test_a_heading_into_the_hull_closes_no_faster_than_the_docking_cap() -> None:
+    # Field velocity sliding along the hull, bow 45 deg into it: along the heading the boat would close at s cos 45.
+    down45 = -math.pi / 4
+    limited = _limit(_moving(*ABOVE_TOP, down45), 0.3)
+    assert limited * math.cos(math.pi / 4) == pytest.approx(CAP_AT_5CM)
+    assert _limit(_moving(*ABOVE_TOP, math.pi / 4), 0.3) == 0.3  # heading away from the hull: untouched
+    assert _limit(_moving(*ABOVE_TOP, 0.0), 0.3) == 0.3  # parallel to the hull
+    assert _limit(_moving(*ABOVE_TOP, down45), 0.3, params=ControlParams(vmax_mps=0.3, approach_decel_mps2=None)) == 0.3
+
+
+def test_the_closing_speed_is_relative_to_the_barge() -> None:
+    # The barge moving away from the tug (-y) at 0.04 m/s makes room for 0.04 m/s more closing speed.
+    straight_down = -math.pi / 2
+    assert _limit(_moving(*ABOVE_TOP, straight_down), 0.3, _barge(v=(0.0, -0.04))) == pytest.approx(CAP_AT_5CM + 0.04)
+    assert _limit(_moving(*ABOVE_TOP, straight_down), 0.3, _barge(v=(0.0, 0.04))) == pytest.approx(CAP_AT_5CM - 0.04)
+
+
+def test_a_lagging_speed_loop_and_a_swinging_bow_take_their_share_of_the_cap() -> None:
+    straight_down = -math.pi / 2
+    # Already closing at 0.03 m/s over the cap: the command drops by that excess so the autopilot brakes.
+    late = _moving(*ABOVE_TOP, straight_down, v=(0.0, -(CAP_AT_5CM + 0.03)))
+    assert _limit(late, 0.3) == pytest.approx(CAP_AT_5CM - 0.03)
+    # Heading 45 deg into the hull and turning further into it at 0.2 rad/s: the bow (0.25 m ahead) swings
+    # towards the hull at 0.2 * 0.25 * cos 45.
+    down45 = -math.pi / 4
+    swinging = _moving(*ABOVE_TOP, down45, r=-0.2)
+    swing = 0.2 * 0.25 * math.cos(math.pi / 4)
+    assert _limit(swinging, 0.3) * math.cos(math.pi / 4) == pytest.approx(CAP_AT_5CM - swing)
+    assert _limit(_moving(*ABOVE_TOP, down45, r=0.2), 0.3) * math.cos(math.pi / 4) == pytest.approx(CAP_AT_5CM)
+    assert _limit(_moving(*ABOVE_TOP, down45, r=-5.0), 0.3) == 0.0  # never negative: the boat does not reverse
+
+
+def test_near_the_hull_the_commanded_heading_turns_in_small_steps() -> None:
+    params = ControlParams(vmax_mps=0.3, hull_heading_step_rad=0.05, hull_turn_clearance_m=0.3)
+    assert limit_turn_near_hull(1.0, 0.0, 0.0, params) == pytest.approx(0.05)
+    assert limit_turn_near_hull(-1.0, 0.0, 0.0, params) == pytest.approx(-0.05)
+    assert limit_turn_near_hull(0.03, 0.0, 0.0, params) == 0.03
+    half = 0.05 + (math.pi - 0.05) * 0.5
+    assert limit_turn_near_hull(2.5, 0.0, 0.15, params) == pytest.approx(half)
+    assert limit_turn_near_hull(2.5, 0.0, 0.3, params) == 2.5  # far enough: any heading
+    assert limit_turn_near_hull(-3.0, 3.0, 0.0, params) == pytest.approx(math.remainder(3.05, math.tau))  # across +-pi
+    assert limit_turn_near_hull(1.0, 0.0, 0.0, ControlParams(vmax_mps=0.3, hull_heading_step_rad=None)) == 1.0
+
+
+def test_compute_applies_both_hull_limits() -> None:
+    own = _moving(*ABOVE_TOP, -math.pi / 4)
+    out = compute(own, _barge(), np.zeros((0, 2)), HULL, FIELD, make_law("capture"), DOCK)
+    assert out.valid
+    closing = -(out.velocity_mps[1])  # into the hull (-y)
+    assert closing <= CAP_AT_5CM + 1e-9
+    assert abs(math.remainder(out.yaw_rad - own.yaw_rad, math.tau)) <= DOCK.hull_heading_step_rad + (
+        math.pi - DOCK.hull_heading_step_rad) * 0.05 / DOCK.hull_turn_clearance_m + 1e-9

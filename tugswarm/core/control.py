@@ -38,6 +38,25 @@ The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b`
      ``vmax`` and ``s <= |v|``, the tug never moves faster than the field asks, in any direction.
 
    The commanded velocity is ``s`` along ``psi_cmd``.
+6. Near the hull the boat, not the field, sets the last limits. Step 4 caps the *field's* normal
+   component, but the boat moves along its current heading and its bow swings when it turns; with
+   Rover's default speed loop (ATC_SPEED_P/I 0.2) a 0.5 m boat also slows down much later than it
+   is told to. The SITL measured bow approach speeds of 0.15-0.18 m/s at contact against a planned
+   0.05-0.10 (the magnet's limit is 0.15: barge impacts, one of them in CI). So:
+
+   - the forward speed is cut until the closing speed *along the heading*, relative to the barge's
+     material point, plus the bow's swing towards the hull (yaw rate x ``robot_radius``), plus the
+     measured overshoot of the tug's own closing speed over the cap, fits the cap
+     (`delivered_approach_limit`); the plan's deceleration is 0.025 m/s^2, half what the boat can
+     do, because the speed loop lags it by about a second;
+   - within ``hull_turn_clearance_m`` the commanded heading is at most a step from the current one,
+     shrinking linearly to ``hull_heading_step_rad`` at contact (`limit_turn_near_hull`): a tug
+     that arrives turning straightens out before its bow reaches the hull.
+
+   In 12 in-memory SITL runs of three tugs (tests/helpers.SitlPair, starts jittered by 0.3 m and
+   20 deg, 0.1 s neighbour latency) they brought the worst bow approach speed at the hull from
+   0.160/0.179 m/s (vmax 0.2/0.3) to 0.112/0.103, and the time for all three to attach from a
+   median of 28/17 s (max 47/53) to 20/18 s (max 21/19).
 
 How it is put on the wire (``VelocitySetpoint``): Rover's velocity + yaw target (type_mask 2535)
 *reverses* (speed negated) whenever the north component ``vx`` is negative, whatever the frame
@@ -72,6 +91,9 @@ __all__ = [
     "body_frame",
     "law_velocity",
     "docking_limit",
+    "approach_cap_mps",
+    "delivered_approach_limit",
+    "limit_turn_near_hull",
     "field_velocity",
     "boat_command",
     "compute",
@@ -93,10 +115,14 @@ class ControlParams:
     """Add the barge's velocity under the tug (module doc, step 3)."""
     always_send_yaw: bool = False
     """Put the explicit yaw on every setpoint (module doc: only safe if the codec handles Rover's vx < 0 reversal)."""
-    approach_decel_mps2: float | None = 0.05
+    approach_decel_mps2: float | None = 0.025
     """Deceleration the approach speed towards the hull is planned with (module doc, 4); None = no cap."""
     dock_speed_mps: float = 0.05
     """Approach speed allowed at contact (below the magnet's capture speed) [m/s]."""
+    hull_heading_step_rad: float | None = 0.05
+    """Largest heading change commanded at contact (module doc, 6); None = no limit [rad]."""
+    hull_turn_clearance_m: float = 0.3
+    """Clearance beyond which headings are not limited; the step grows linearly to pi there [m]."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.vmax_mps) and self.vmax_mps > 0):
@@ -107,6 +133,10 @@ class ControlParams:
             raise ValueError(f"approach_decel_mps2: must be > 0 or None, got {self.approach_decel_mps2!r}")
         if not (math.isfinite(self.dock_speed_mps) and self.dock_speed_mps >= 0):
             raise ValueError(f"dock_speed_mps: must be >= 0, got {self.dock_speed_mps!r}")
+        if self.hull_heading_step_rad is not None and not (0 < self.hull_heading_step_rad <= math.pi):
+            raise ValueError(f"hull_heading_step_rad: must be in (0, pi] or None, got {self.hull_heading_step_rad!r}")
+        if not (math.isfinite(self.hull_turn_clearance_m) and self.hull_turn_clearance_m > 0):
+            raise ValueError(f"hull_turn_clearance_m: must be > 0, got {self.hull_turn_clearance_m!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -217,13 +247,64 @@ def docking_limit(
     if params.approach_decel_mps2 is None:
         return u
     bp = hull.closest_boundary_point(r_i) if boundary is None else boundary  # the scalar path: the batched outward_normal costs 40x more
-    e = max(bp.signed_distance - robot_radius, 0.0)
     nx, ny = bp.normal
     approach = -(float(u[0]) * nx + float(u[1]) * ny)
-    cap = math.sqrt(2.0 * params.approach_decel_mps2 * e) + params.dock_speed_mps
+    cap = approach_cap_mps(bp.signed_distance - robot_radius, params)
     if approach <= cap:
         return u
     return u + (approach - cap) * np.array([nx, ny])  # remove the excess along the normal; keep the tangential part
+
+
+def approach_cap_mps(clearance_m: float, params: ControlParams) -> float:
+    """The fastest approach towards the hull from which the boat can still slow to ``dock_speed`` at contact."""
+    if params.approach_decel_mps2 is None:
+        return math.inf
+    return math.sqrt(2.0 * params.approach_decel_mps2 * max(clearance_m, 0.0)) + params.dock_speed_mps
+
+
+def delivered_approach_limit(
+    speed_mps: float, own: OwnEstimate, bow_lever_m: float, boundary: BoundaryPoint, clearance_m: float,
+    barge: BargeEstimate, params: ControlParams,
+) -> float:
+    """The forward speed, cut so that the boat's motion along its *heading* obeys the docking cap (module doc, 4).
+
+    The boat moves along its heading, not along the field velocity: turning near the hull, a tug
+    whose field velocity slides along the hull but whose bow points into it closes on the hull at
+    ``s cos(angle)``, up to 2.5x the capped normal component (the SITL measured 0.15-0.18 m/s bow
+    approach speeds against a 0.10 m/s cap, and barge impacts). The closing speed is taken
+    relative to the barge's material point under the tug.
+    """
+    if params.approach_decel_mps2 is None or speed_mps <= 0.0:
+        return speed_mps
+    nx, ny = boundary.normal
+    c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
+    ix, iy = -(c * nx - s * ny), -(s * nx + c * ny)  # into the hull, world frame
+    hx, hy = math.cos(own.yaw_rad), math.sin(own.yaw_rad)
+    closing = hx * ix + hy * iy
+    if closing <= 0.0:
+        return speed_mps
+    (px, py), (bx, by) = own.position_m.tolist(), barge.position_m.tolist()
+    (bvx, bvy), r = barge.velocity_mps.tolist(), barge.yaw_rate_radps
+    hull_inward_mps = (bvx - r * (py - by)) * ix + (bvy + r * (px - bx)) * iy
+    swing_mps = own.yaw_rate_radps * bow_lever_m * (-hy * ix + hx * iy)  # the bow's turn towards the hull
+    cap = approach_cap_mps(clearance_m, params)
+    vx, vy = own.velocity_mps.tolist()
+    overshoot_mps = max(vx * ix + vy * iy - hull_inward_mps - cap, 0.0)  # the speed loop lagging the plan
+    allowed = (cap + hull_inward_mps - max(swing_mps, 0.0) - overshoot_mps) / closing
+    limited = min(speed_mps, max(allowed, 0.0))
+    return limited if limited >= _ZERO_SPEED_MPS else 0.0
+
+
+def limit_turn_near_hull(yaw_cmd_rad: float, current_yaw_rad: float, clearance_m: float, params: ControlParams) -> float:
+    """The commanded heading, at most a clearance-dependent step from the current one (module doc, 6)."""
+    step0 = params.hull_heading_step_rad
+    if step0 is None or clearance_m >= params.hull_turn_clearance_m:
+        return yaw_cmd_rad
+    step = step0 + (math.pi - step0) * max(clearance_m, 0.0) / params.hull_turn_clearance_m
+    error = math.remainder(yaw_cmd_rad - current_yaw_rad, math.tau)
+    if abs(error) <= step:
+        return yaw_cmd_rad
+    return math.remainder(current_yaw_rad + math.copysign(step, error), math.tau)
 
 
 def boat_command(v: np.ndarray, current_yaw_rad: float, params: ControlParams) -> tuple[float, float]:
@@ -260,8 +341,10 @@ def compute(
                              body_position_m=zero, clearance_m=math.nan, neighbours_used=len(neighbours_m), valid=False)
     v, phi, r_i, bp = _field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params, neighbours_attached)
     speed, yaw = boat_command(v, own.yaw_rad, params)
-    cmd = np.array([speed * math.cos(yaw), speed * math.sin(yaw)])
     clearance = bp.signed_distance - field.robot_radius  # = hull.signed_distance(r_i): the same projection
+    speed = delivered_approach_limit(speed, own, field.robot_radius, bp, clearance, barge, params)
+    yaw = limit_turn_near_hull(yaw, own.yaw_rad, clearance, params)
+    cmd = np.array([speed * math.cos(yaw), speed * math.sin(yaw)])
     numbers = (speed, yaw, phi, clearance, float(cmd[0]), float(cmd[1]), float(v[0]), float(v[1]))
     valid = all(math.isfinite(x) for x in numbers) and speed <= params.vmax_mps * (1 + 1e-9)
     return ControlOutput(
