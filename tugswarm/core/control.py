@@ -49,9 +49,12 @@ The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b`
      measured overshoot of the tug's own closing speed over the cap, fits the cap
      (`delivered_approach_limit`); the plan's deceleration is 0.025 m/s^2, half what the boat can
      do, because the speed loop lags it by about a second;
-   - within ``hull_turn_clearance_m`` the commanded heading is at most a step from the current one,
-     shrinking linearly to ``hull_heading_step_rad`` at contact (`limit_turn_near_hull`): a tug
-     that arrives turning straightens out before its bow reaches the hull.
+   - within ``hull_turn_clearance_m`` the commanded heading of a *moving* tug is at most a step from
+     the current one, shrinking linearly to ``hull_heading_step_rad`` at contact
+     (`limit_turn_near_hull`): a tug that arrives turning straightens out before its bow reaches
+     the hull. A tug told to stop and turn in place turns freely: its outline lies inside its disc,
+     so a turn cannot touch the barge while the disc is clear (in a live run the limit made a tug
+     beside a corner turn at 0.07 rad/s).
 
    In 12 in-memory SITL runs of three tugs (tests/helpers.SitlPair, starts jittered by 0.3 m and
    20 deg, 0.1 s neighbour latency) they brought the worst bow approach speed at the hull from
@@ -343,7 +346,8 @@ def compute(
     speed, yaw = boat_command(v, own.yaw_rad, params)
     clearance = bp.signed_distance - field.robot_radius  # = hull.signed_distance(r_i): the same projection
     speed = delivered_approach_limit(speed, own, field.robot_radius, bp, clearance, barge, params)
-    yaw = limit_turn_near_hull(yaw, own.yaw_rad, clearance, params)
+    if speed > 0.0:  # turning in place cannot touch the barge: the hull outline lies inside the disc
+        yaw = limit_turn_near_hull(yaw, own.yaw_rad, clearance, params)
     cmd = np.array([speed * math.cos(yaw), speed * math.sin(yaw)])
     numbers = (speed, yaw, phi, clearance, float(cmd[0]), float(cmd[1]), float(v[0]), float(v[1]))
     valid = all(math.isfinite(x) for x in numbers) and speed <= params.vmax_mps * (1 + 1e-9)
