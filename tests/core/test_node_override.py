@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from tugswarm.core import vehicle as vh
+from tugswarm.core.events import Tick
 from tugswarm.core.messages import FleetCommandKind
 from tugswarm.core.modes import Phase
 from tugswarm.core.node import CoreTuning, TugCore
@@ -56,6 +57,20 @@ def test_our_hold_confirmed_after_more_than_mode_confirm_s_is_not_an_override() 
     loop.command(FleetCommandKind.RESUME, 3)  # still ours to command
     loop.run(2.0)
     assert loop.core.phase is Phase.APPROACH and loop.vehicle.mode == vh.RoverMode.GUIDED
+
+
+def test_the_logged_case_a_heartbeat_5_02_s_after_our_hold_request() -> None:
+    """tug9's log (docs/daemon.md): the first heartbeat in HOLD came 5.02 s after our last HOLD request."""
+    loop = _approaching()
+    loop.command(FleetCommandKind.HOLD, 2)
+    while not _hold_requests(loop):
+        loop.step()
+    t_req = _hold_requests(loop)[-1]
+    assert loop.vehicle.mode == vh.RoverMode.HOLD  # applied; its heartbeats have not shown it yet
+    t = t_req + 5.02
+    loop.feed(loop.vehicle.heartbeat(t))
+    loop.feed(Tick(t=t))
+    assert loop.core.phase is Phase.HOLD, loop.core.reason
 
 
 def test_a_mode_we_never_asked_for_after_the_same_gap_is_an_override() -> None:
