@@ -282,7 +282,7 @@ def test_the_law_offers_the_one_robot_form_and_velocity_of_one_uses_it() -> None
                                   law.velocity_of_one(own, nbrs, np.zeros(len(nbrs), dtype=bool), hull, params))
 
 
-def test_non_finite_positions_are_rejected_naming_positions() -> None:
+def test_non_finite_positions_and_mismatched_flags_are_rejected_by_name() -> None:
     law, hull, params = LAWS["default"], HULLS["demo"], PARAMS["demo"]
     for own, nbrs in (([math.nan, 1.0], [[0.0, 2.0]]), ([0.0, 2.0], [[math.inf, 2.0]])):
         try:
@@ -291,3 +291,9 @@ def test_non_finite_positions_are_rejected_naming_positions() -> None:
             assert "positions" in str(exc)
         else:
             raise AssertionError("a non-finite position was accepted")
+    try:
+        capture_velocity_of_one(law, np.array([0.0, 2.0]), np.array([[0.5, 2.0]]), np.array([False, True]), hull, params)
+    except ValueError as exc:
+        assert "neighbours_attached" in str(exc)
+    else:
+        raise AssertionError("a flag count that does not match the neighbours was accepted")

@@ -215,7 +215,8 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
         ``(u_x, u_y)`` [m/s].
 
     Raises:
-        ValueError: naming ``positions`` when a coordinate is not finite (as the batch's pair search).
+        ValueError: naming ``positions`` when a coordinate is not finite (as the batch's pair search), or
+            ``neighbours_attached`` when it does not have one flag per neighbour.
     """
     g = _geom(hull)
     rho = params.robot_radius
@@ -227,6 +228,8 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
                                else neighbours_attached)]
     if not all(math.isfinite(v) for v in (px, py, *(c for xy in nbrs for c in xy))):
         raise ValueError("positions: must be finite (found NaN or inf)")
+    if len(flags) != len(nbrs):
+        raise ValueError(f"neighbours_attached: {len(flags)} flags for {len(nbrs)} neighbours")
 
     q0x, q0y, on_edge0, n0x, n0y, sd, edge0, offset0, s0 = _project(hull, g, px, py)
     e = sd - rho
