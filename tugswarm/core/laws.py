@@ -9,7 +9,8 @@ depend only on its own state and on robots of its group within the sensing range
 A tug's daemon needs one row only, its own, every control period. A law may offer that directly
 (:class:`OneRobotLaw`, optional); :func:`velocity_of_one` uses it, or falls back to the batch with the own
 robot as row 0. The batch costs what it costs for all rows (milliseconds for ``capture``), so a law meant to
-run in daemons should implement the one-robot form.
+run in daemons should implement the one-robot form; ``paper`` and ``capture`` (``law_capture_one.py``) do, and
+their tests check it equals the batch's row 0.
 
 ``paper`` (:class:`PaperLaw`) is the reference: the paper's ``u_i = -k grad_i phi_i`` (eq. 11), with an
 optional speed limit (a saturation that keeps the direction). New laws register themselves in
