@@ -37,7 +37,9 @@ This law keeps the paper's three goals in the paper's order but gives each its o
    in the direction in which it grows (the paper's ``g`` ascent): a vertex, or the end of the free stretch,
    tight against an attached robot. So every landing is at a vertex or ``D`` from an attached robot: robots
    build chains from the vertices, as the central optimum does, and no landing wastes a gap (capacity
-   argument, docs/capture.md).
+   argument, docs/capture.md). Two refinements keep that structure: a verified free vertex of the landing
+   stretch replaces a much poorer chain end (:attr:`CaptureLaw.vertex_gain`), and a disc landing at a vertex
+   turns round it to the contact farthest from the origin (:attr:`CaptureLaw.corner_steer`).
 
 Decentralised: robot ``i`` uses its own position and the positions (and attached flags, when known;
 without them attached robots still block, by their clearance) of the robots within ``neighbour_range``;
