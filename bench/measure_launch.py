@@ -6,7 +6,10 @@ outcome, attached tugs, time to grasp, failsafes, stale inputs, attach points. T
 is compared (same tugs attached; the largest attach-point distance over tugs attached in both), within a
 mode (run-to-run spread) and across modes. ``--compare DIR...`` only compares existing run directories.
 
-Run: ``python bench/measure_launch.py --out /tmp/m --modes 1,5,lockstep --repeats 3``.
+Run: ``python bench/measure_launch.py --out /tmp/m --modes 1,5,lockstep --repeats 3`` (a mode ``X:nosync``
+launches with ``--no-sync``: the SITL's sync points off). Each live run also prints its SITL pacing record
+(``sitl/pacing.json``): speed achieved, sync points, and per tug the position -> setpoint loop delay in
+sim time (the daemon's tick stamp, the setpoint's arrival, the autopilot loop that applied it).
 Exit 0 when every X=1 / X=5 pair agrees within ``--tolerance-m``, 1 otherwise.
 """
 
@@ -32,7 +35,8 @@ def run_once(out: Path, mode: str, extra: list[str]) -> Path:
     """One launch of the demo in ``mode`` ("lockstep" or a speed); returns its run directory."""
     out.mkdir(parents=True, exist_ok=True)
     cfg = demo_on_free_ports(out)
-    opts = ["--lockstep"] if mode == "lockstep" else ["--speed", mode]
+    speed, _, variant = mode.partition(":")  # "5:nosync" = --speed 5 --no-sync
+    opts = ["--lockstep"] if mode == "lockstep" else ["--speed", speed] + (["--no-sync"] if variant == "nosync" else [])
     t0 = time.monotonic()
     proc = subprocess.run([sys.executable, "-m", "tugswarm.cli", "launch", str(cfg), *opts, "--runs-dir",
                            str(out / "runs"), "--no-status", *extra], cwd=out, capture_output=True, text=True,
@@ -48,6 +52,23 @@ def describe(run: Path) -> dict:
     wall = json.loads((run.parent.parent / "wall.json").read_text()) if (run.parent.parent / "wall.json").exists() \
         else {"wall_s": s["run"].get("wall_time_s"), "exit": s["run"].get("exit_status")}
     return {"run": run, "summary": s, "wall_s": wall["wall_s"], "exit": wall["exit"]}
+
+
+def pacing_line(d: dict) -> str:
+    """The SITL's pacing record: speed achieved, sync points, and the loop delay per tug (sim ms)."""
+    path = d["run"] / "sitl" / "pacing.json"
+    if not path.exists():
+        return ""
+    pc = json.loads(path.read_text())
+    parts = [f"    speed {pc.get('sim_per_wall', 0):.2f}x, syncs {pc.get('syncs', 0)} (exact {pc.get('syncs_exact', 0)}, "
+             f"timeouts {pc.get('sync_timeouts', 0)}, {pc.get('sync_wall_s', 0):.1f} s), lag waits {pc.get('stalls', 0)}"]
+    for tug, r in pc.get("loop_delay", {}).items():
+        st, ar, ap = r["stamp_ms"], r["arrival_ms"], r["applied_ms"]
+        hist = " ".join(f"{k}:{v}" for k, v in r["applied_hist_ms"].items())
+        parts.append(f"    {tug}: {r['setpoints']} setpoints; tick stamp median {st['median']:+.1f} [{st['min']:+.1f}, "
+                     f"{st['max']:+.1f}] ms, arrival median {ar['median']:.1f} p90 {ar['p90']:.1f} max {ar['max']:.1f} ms, "
+                     f"applied after (ms:count) {hist}")
+    return "\n".join(parts)
 
 
 def line(label: str, d: dict) -> str:
@@ -74,6 +95,8 @@ def report(groups: dict[str, list[dict]], tolerance_m: float) -> bool:
     for mode, runs in groups.items():
         for k, d in enumerate(runs):
             print(line(f"{mode}#{k + 1}", d))
+            if (extra := pacing_line(d)):
+                print(extra)
         walls = [d["wall_s"] for d in runs]
         ttgs = [d["summary"]["time_to_grasp_s"] for d in runs if d["summary"]["time_to_grasp_s"] is not None]
         print(f"{mode}: median wall {statistics.median(walls):.1f} s, median time to grasp "
@@ -89,7 +112,7 @@ def report(groups: dict[str, list[dict]], tolerance_m: float) -> bool:
             n += 1
         if n == 0:
             continue
-        cross = {ma, mb} == {"1", "5"}
+        cross = {ma.partition(":")[0], mb.partition(":")[0]} == {"1", "5"} and ma.partition(":")[2] == mb.partition(":")[2]
         good = all_same and worst <= tolerance_m
         if cross:
             ok &= good

@@ -12,6 +12,10 @@ With ``gate`` (a `tugswarm.fleet.pacing.ProgressGate`) it also listens to the fl
 tug's state and status and the barge bridge's pose and status carry the sim time of the tick that
 made them, and `may_step` (the server's gate) says whether the world may step past the slowest of
 them by no more than the gate's lag; a liveliness token that goes away stops the wait for its owner.
+With the gate's sync points on, `on_positions` (the server's hook before it sends positions) freezes
+the clock at that instant (`SimClock` with speed 0) and sets a sync point per tug that gets one, so
+each daemon ticks on its position at exactly the position's sim time (`tugswarm.fleet.pacing`). The
+clock never announces a time before one it announced (a follower would refuse it).
 
 The session follows the fleet's topology (`tugswarm.zenoh_plan`, role ``sitl``): multicast scouting
 off, explicit endpoints. `incident_record` is the full incident list for a file at exit.
@@ -25,6 +29,7 @@ from typing import Any
 from tugswarm.codec import payloads
 from tugswarm.codec.errors import DecodeError
 from tugswarm.core.messages import SimClock, SitlTruth, TruthTug
+from tugswarm.fleet.pacing import sync_time
 from tugswarm.transport.zenoh_bus import ZenohBus
 from tugswarm.zenoh_plan import plan
 
@@ -54,6 +59,7 @@ class FleetBus:
         self._truth_period = 1.0 / truth_hz
         self._next_truth = -math.inf
         self._seq = {"clock": 0, "truth": 0}
+        self._clock_floor = -math.inf  # the latest time announced: the clock never goes back
         self.gate = gate
         self._wall = wall
         self._progress_kinds: dict[str, tuple[str, str, bool]] = {}  # key -> (kind, source, joins)
@@ -96,12 +102,31 @@ class FleetBus:
                 gate.gone(f"tug/{node}" if role == "tug" else role)
         return gate.may_step(sim_t, wall_t)
 
-    def on_clock(self, sim_t: float, speed: float) -> None:
+    def on_positions(self, sim_t: float, indices: list[int]) -> bool:
+        """The server's sync hook: vehicles ``indices`` are about to get a position at ``sim_t``.
+
+        Sets a sync point for each tug among them that the gate waits for, and if there is one,
+        freezes the followers' clock at ``sim_t`` (before the positions leave). Returns True then.
+        """
+        gate = self.gate
+        if gate is None or gate.sync_timeout_s <= 0:
+            return False
+        wall_t = self._wall()
+        t_sync = sync_time(sim_t)  # a hair later: see its doc
+        synced = [gate.sync(f"tug/{self.ids[i]}", t_sync, wall_t) for i in indices if i < len(self.ids)]
+        if not any(synced):
+            return False
+        self.on_clock(t_sync, 0.0, truth=False)
+        return True
+
+    def on_clock(self, sim_t: float, speed: float, *, truth: bool = True) -> None:
         """The server's clock hook: publish the clock, and the truth when due."""
+        sim_t = max(sim_t, self._clock_floor)
+        self._clock_floor = sim_t
         self._seq["clock"] += 1
         self.bus.put(self._clock_key, payloads.encode(SimClock(seq=self._seq["clock"], sim_time_s=sim_t,
                                                                speed_factor=speed)))
-        if sim_t >= self._next_truth:
+        if truth and sim_t >= self._next_truth:
             self._next_truth = sim_t + self._truth_period
             self.bus.put(self._truth_key, payloads.encode(self.truth()))
 

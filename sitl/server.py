@@ -17,7 +17,16 @@ stays an upper bound); the rest is dropped from the schedule.
 An optional ``gate(sim_t) -> bool`` (a fleet's conservative time sync, `sitl.fleet_bus.FleetBus.
 may_step`) can hold the world before a step: the sockets are still drained, ``on_pause(sim_t, 0)``
 announces the pause (and is repeated every ``pause_repeat_s`` of wall time), ``on_pause(sim_t,
-speed)`` the resumption, and the wall schedule restarts from the resumption (no catch-up burst).
+speed)`` the resumption, and the wall schedule restarts from the resumption (no catch-up burst);
+a pause shorter than ``max_debt_s`` is made up like any other delay instead (so the short waits of a
+sync point cost no speed when the server has slack, as at real time).
+
+Sync points (``on_positions``, a fleet's deterministic loop delay, `sitl.fleet_bus.FleetBus.
+on_positions`): after an autopilot loop, before the datagrams go out, ``on_positions(sim_t, indices)``
+is told which vehicles are about to receive a ``GLOBAL_POSITION_INT``; if it returns True (it froze
+the followers' clock and set sync points on the gate) the server waits ``sync_head_start_s`` of wall
+time before sending, so the frozen clock reaches the daemons before their positions do.
+``loop_delays`` (a `sitl.loop_delay.LoopDelays`) records the position -> setpoint delays in sim time.
 
 SIGINT and SIGTERM stop the loop; sockets are closed and per-vehicle counters printed.
 """
@@ -34,6 +43,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TextIO
 
+from sitl.loop_delay import GLOBAL_POSITION_INT, LoopDelays, frame_ids
 from sitl.sim import Sim
 
 __all__ = ["Server", "Endpoint"]
@@ -67,7 +77,9 @@ class Server:
                  on_clock: Callable[[float, float], None] | None = None, clock_hz: float = 10.0,
                  out: TextIO = sys.stdout, gate: Callable[[float], bool] | None = None,
                  on_pause: Callable[[float, float], None] | None = None, max_debt_s: float = math.inf,
-                 pause_repeat_s: float = 0.25) -> None:
+                 pause_repeat_s: float = 0.25,
+                 on_positions: Callable[[float, list[int]], bool] | None = None,
+                 sync_head_start_s: float = 0.001, loop_delays: LoopDelays | None = None) -> None:
         if len(endpoints) != len(sim.vehicles):
             raise ValueError(f"endpoints: need {len(sim.vehicles)}, got {len(endpoints)}")
         if speed < 0:
@@ -80,6 +92,7 @@ class Server:
         self.out = out
         self.gate, self.on_pause = gate, on_pause
         self.max_debt_s, self.pause_repeat_s = max_debt_s, pause_repeat_s
+        self.on_positions, self.sync_head_start_s, self.loop_delays = on_positions, sync_head_start_s, loop_delays
         self.paused_wall_s = 0.0
         """Wall time spent held by the gate [s]."""
         self.stopping = False
@@ -130,10 +143,28 @@ class Server:
                 except OSError:  # e.g. ICMP port unreachable from a vanished client (Linux reports it)
                     break
                 sim.receive(i, data, addr)
+                if self.loop_delays is not None:
+                    self.loop_delays.received(i, sim.t, self._next_loop_t(), data)
+
+    def _next_loop_t(self) -> float:
+        """Sim time of the next autopilot loop (what a command received now first acts in)."""
+        sim = self.sim
+        every = sim._loop_every
+        return (sim.world.step_count + (-sim.world.step_count) % every) * sim.world.dt
 
     def _send(self) -> None:
-        for i, sock in enumerate(self.socks):
-            for addr, data in self.sim.poll(i):
+        sim = self.sim
+        batches = [sim.poll(i) for i in range(len(self.socks))]
+        if self.on_positions is not None:
+            # which vehicles get a position now (a daemon ticks on it): the sync points of this step
+            positions = [i for i, batch in enumerate(batches)
+                         if any(msg_id == GLOBAL_POSITION_INT for _, data in batch for msg_id, _ in frame_ids(data))]
+            if positions and self.on_positions(sim.t, positions) and self.sync_head_start_s > 0:
+                time.sleep(self.sync_head_start_s)
+        for i, (sock, batch) in enumerate(zip(self.socks, batches, strict=True)):
+            for addr, data in batch:
+                if self.loop_delays is not None:
+                    self.loop_delays.sent(i, sim.t, data)
                 try:
                     sock.sendto(data, addr)
                 except OSError:
@@ -162,8 +193,9 @@ class Server:
             if pause_since is not None:
                 now = time.monotonic()
                 self.paused_wall_s += now - pause_since
+                if now - pause_since > self.max_debt_s:
+                    wall0, sim0 = now, sim.t  # the schedule restarts here
                 pause_since = None
-                wall0, sim0 = now, sim.t  # the schedule restarts here
                 if self.on_pause is not None:
                     self.on_pause(sim.t, self.speed)
             loop_step = sim.is_loop_step

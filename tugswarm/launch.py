@@ -107,10 +107,11 @@ def _run_lockstep(cfg: FleetConfig, run_dir: Path, stop: Any, out: TextIO, show_
 
 # ---------------------------------------------------------------------------------------- live
 def _run_live(cfg: FleetConfig, run_dir: Path, config_path: Path, speed: float, stop: Any, out: TextIO,
-              show_status: bool) -> dict[str, Any]:
+              show_status: bool, sync: bool = True) -> dict[str, Any]:
     from tugswarm.fleet.live import LiveLaunch
 
-    return LiveLaunch(cfg, run_dir, config_path, speed=speed, stop=stop, out=out, show_status=show_status).run()
+    return LiveLaunch(cfg, run_dir, config_path, speed=speed, stop=stop, out=out, show_status=show_status,
+                      sync=sync).run()
 
 
 # ---------------------------------------------------------------------------------------- after
@@ -144,6 +145,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=None, metavar="S", help="sim seconds before giving up (run.timeout_s)")
     p.add_argument("--runs-dir", default=None, metavar="D", help="where run directories go (run.runs_dir)")
     p.add_argument("--no-status", action="store_true", help="no live status lines")
+    p.add_argument("--no-sync", action="store_true",
+                   help="no SITL sync points (the position -> setpoint loop delay then grows with --speed)")
     return p
 
 
@@ -175,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.lockstep:
             launch = _run_lockstep(cfg, run_dir, stop, out, not args.no_status)
         else:
-            launch = _run_live(cfg, run_dir, config_path, args.speed, stop, out, not args.no_status)
+            launch = _run_live(cfg, run_dir, config_path, args.speed, stop, out, not args.no_status, not args.no_sync)
     except LaunchError as err:
         print(f"tugswarm launch: {err}", file=sys.stderr)
         return EXIT_USAGE

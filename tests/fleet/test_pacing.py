@@ -120,3 +120,143 @@ def test_the_server_holds_the_world_while_the_gate_is_closed_and_announces_pause
     assert sum(abs(a - 0.1) < 1e-9 for a in asked) == 21  # held at 0.1 s, stepped on the 21st ask
     assert pauses == [(0.1, 0.0), (0.1, 0.0)]  # paused, resumed with the server's speed (0: unpaced)
     assert server.paused_wall_s > 0.0
+
+
+# ------------------------------------------------------------------ sync points (deterministic loop delay)
+
+def test_a_sync_point_holds_the_sim_until_that_tug_ticks_at_or_after_it() -> None:
+    gate = ProgressGate(max_lag_s=0.3, sync_timeout_s=0.2)
+    assert not gate.sync("tug/a", 1.0, wall_t=0.0)  # not waited for yet (no state heard): no sync point
+    gate.progress("tug/a", 0.9, 0.0)
+    gate.progress("tug/b", 0.9, 0.0)
+    assert gate.sync("tug/a", 1.0, wall_t=0.01) and gate.syncing == ["tug/a"]
+    assert not gate.may_step(1.0, 0.02)  # well within the lag, but tug/a has not ticked on its position
+    gate.progress("tug/a", 0.95, 0.03)  # an older tick's state, heard late: not the answer
+    gate.progress("tug/b", 1.0, 0.03)  # another tug's tick does not release tug/a's sync point
+    assert not gate.may_step(1.0, 0.04)
+    gate.progress("tug/a", 1.0, 0.05)  # its tick at the frozen time
+    assert gate.may_step(1.0, 0.06) and gate.syncing == []
+    stats = gate.stats(0.1)
+    assert (stats.syncs, stats.syncs_exact, stats.sync_timeouts) == (1, 1, 0)
+    assert stats.sync_wall_s == pytest.approx(0.04) and stats.stalls == 0  # not counted as a lag stall
+
+
+def test_a_sync_point_nobody_answers_is_given_up_after_its_timeout() -> None:
+    gate = ProgressGate(max_lag_s=0.3, sync_timeout_s=0.2)
+    gate.progress("tug/a", 0.9, 0.0)
+    gate.sync("tug/a", 1.0, wall_t=0.0)
+    assert not gate.may_step(1.0, 0.1)
+    assert gate.may_step(1.0, 0.25)  # a tick that published nothing: the fleet goes on
+    gate.progress("tug/a", 1.02, 0.3)  # a later answer changes nothing
+    gate.progress("tug/b", 1.0, 0.3)
+    gate.sync("tug/b", 1.1, 0.3)
+    gate.gone("tug/b")  # its daemon went away: no wait for it
+    assert gate.may_step(1.1, 0.31)
+    stats = gate.stats(0.4)
+    assert (stats.syncs, stats.syncs_exact, stats.sync_timeouts) == (2, 0, 1)
+
+
+def test_sync_points_are_off_by_default_and_a_late_tick_meets_one_but_not_exactly() -> None:
+    off = ProgressGate(max_lag_s=0.3)
+    off.progress("tug/a", 0.9, 0.0)
+    assert not off.sync("tug/a", 1.0, 0.0) and off.may_step(1.0, 0.0)
+    gate = ProgressGate(max_lag_s=0.3, sync_timeout_s=0.2)
+    gate.progress("tug/a", 0.9, 0.0)
+    gate.sync("tug/a", 1.0, 0.0)
+    gate.progress("tug/a", 1.004, 0.01)  # read its position after the clock had moved on (a lost race)
+    assert gate.may_step(1.0, 0.02)
+    assert (gate.stats(0.02).syncs, gate.stats(0.02).syncs_exact) == (1, 0)
+    with pytest.raises(ValueError, match="sync_timeout_s"):
+        ProgressGate(sync_timeout_s=-1.0)
+
+
+def test_a_daemon_on_a_clock_frozen_at_each_sync_time_ticks_on_every_position_at_once() -> None:
+    """The daemon's own tick scheduler and its core's setpoint rate limiter, fed as the frozen clock feeds them.
+
+    Positions every 0.1 s of sim time (every 10th step of 10 ms), each read at its sync time: the
+    scheduler must want to tick at that very time (a clock frozen there cannot reach a later one).
+    The same run with the clock frozen exactly on the position grid gets stuck: that is why
+    `sync_time` is not the identity.
+    """
+    from tugswarm.fleet.pacing import sync_time
+    from tugswarm.shell import TickScheduler
+
+    def stuck_positions(freeze) -> int:  # noqa: ANN001
+        sched = TickScheduler(0.1, fallback_s=0.25)
+        next_setpoint = None  # the core's rate limiter (tugswarm.core.node._due)
+        stuck = 0
+        for k in range(7, 30_000, 10):  # 3000 positions, 300 s of sim time
+            t = freeze(k * 0.01)
+            sched.position(t)
+            if sched.next_tick() > t:
+                stuck += 1
+                t = sched.next_tick()  # what happens once the clock moves again
+            sched.ticked(t)
+            due = next_setpoint is None or t >= next_setpoint - 1e-9
+            if due:
+                nxt = t + 0.1 if next_setpoint is None else next_setpoint + 0.1
+                next_setpoint = t + 0.1 if nxt <= t else nxt
+            sched.observed(t, approaching=True, setpoint=due)
+        return stuck
+
+    assert stuck_positions(sync_time) == 0
+    assert stuck_positions(lambda t: t) > 100
+    assert sync_time(300.0) - 300.0 < 1e-5  # a few microseconds, far below a 10 ms step
+
+
+def test_the_server_asks_for_sync_points_before_it_sends_positions_and_measures_the_loop() -> None:
+    """A client plays a daemon: it answers each position with a setpoint while the gate holds the world."""
+    from pymavlink.dialects.v20 import ardupilotmega as ml
+
+    from sitl.loop_delay import LoopDelays, frame_ids
+    from sitl.server import Endpoint, Server
+    from sitl.sim import Sim
+    from tugswarm.config import load_config
+
+    cfg = load_config(ROOT / "configs" / "demo.toml")
+    sim = Sim.from_config(cfg)
+    n = len(cfg.tugs) + 1
+    base = free_block(socket.SOCK_DGRAM, n, 10)
+    endpoints = [Endpoint(i, f"v{i}", 1 + i, "127.0.0.1", base + 10 * i) for i in range(n)]
+    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    client.bind(("127.0.0.1", 0))
+    client.settimeout(1.0)
+    mav = ml.MAVLink(None, srcSystem=1, srcComponent=191)
+    syncs: list[tuple[float, list[int]]] = []
+    pending: list[float] = []
+    answered: list[float] = []
+
+    def on_positions(sim_t: float, indices: list[int]) -> bool:
+        syncs.append((round(sim_t, 6), indices))
+        pending.append(sim_t)
+        return True
+
+    def gate(sim_t: float) -> bool:  # the world waits until the "daemon" has answered its position
+        if not pending:
+            return True
+        data = client.recv(65535)
+        for msg_id, payload in frame_ids(data):
+            if msg_id == 33:
+                t_pos = pending.pop()
+                boot_ms = int.from_bytes(payload[:4], "little")
+                sp = mav.set_position_target_global_int_encode(boot_ms, 1, 1, 6, 0b0000_1111_1100_0111, 0, 0, 0,
+                                                               0.1, 0.0, 0.0, 0, 0, 0, 0, 0)
+                client.sendto(sp.pack(mav), ("127.0.0.1", endpoints[0].port))
+                answered.append(t_pos)
+        return False  # the answer is read by the next drain, the world still at the position's time
+
+    delays = LoopDelays()
+    server = Server(sim, endpoints, speed=0.0, out=io.StringIO(), gate=gate, on_positions=on_positions,
+                    sync_head_start_s=0.0, loop_delays=delays)
+    client.sendto(mav.heartbeat_encode(18, 8, 0, 0, 0).pack(mav), ("127.0.0.1", endpoints[0].port))  # a client now
+    try:
+        server.run(duration_s=3.5)
+    finally:
+        server.close()
+        client.close()
+    assert len(syncs) >= 3 and all(indices == [0] for _, indices in syncs)  # only the tug with a client
+    assert [round(t, 6) for t in answered] == [t for t, _ in syncs][: len(answered)] and len(answered) >= 3
+    summary = delays.summary({0: "tug1"})["tug1"]
+    # read while the world stood at the position's time, used by the very next autopilot loop
+    assert summary["arrival_ms"]["max"] == 0.0
+    assert summary["applied_hist_ms"] == {"10": summary["setpoints"]}

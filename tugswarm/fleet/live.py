@@ -49,12 +49,14 @@ _STANDSTILL_S = 30.0
 
 class LiveLaunch:
     def __init__(self, cfg: Any, run_dir: Path, config_path: Path, *, speed: float, stop: Any, out: TextIO,
+                 sync: bool = True,
                  show_status: bool = True, python: str | None = None, startup_s: float = 60.0) -> None:
         import sys
 
         self.cfg, self.run_dir, self.stop, self.out, self.show_status = cfg, run_dir, stop, out, show_status
         self.speed = speed
-        self.specs = plan(cfg, str(config_path), str(run_dir), LaunchOptions(python=python or sys.executable, speed=speed))
+        self.specs = plan(cfg, str(config_path), str(run_dir), LaunchOptions(python=python or sys.executable, speed=speed,
+                                                                                  sync=sync))
         self.ports = fleet_ports(cfg, self.specs)
         self.monitor = FleetMonitor(cfg)
         self.sim = cfg.sitl.enabled

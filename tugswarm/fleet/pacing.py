@@ -22,6 +22,18 @@ progress too) and leave when they have been
 silent for ``drop_after_s`` of *wall* time (a daemon that died, or one that stopped ticking to shut
 down): a dead daemon costs one stall of that length, then the fleet goes on without it, as it would
 in the field.
+
+**Sync points** (``sync_timeout_s > 0``): the lag bounds how *old* a daemon's inputs are, but not
+the sim-time delay of its position -> setpoint loop, which is a wall-clock delay times X (a daemon
+that answers 4 ms after its position answers 4 ms of sim time later at X = 1 and 20 ms at X = 5, and
+the autopilot then uses the setpoint one 20 ms loop later or not). So when the SITL sends a tug its
+own position at ``t`` (the daemon ticks on it), it sets a sync point: `sync`; the SITL has frozen the
+fleet's clock at ``t`` just before, and the world does not step until that daemon has been heard
+(a state or status, each stamped with its tick time) from a tick at or after ``t``. The daemon thus
+reads its position, ticks and answers at sim time ``t`` exactly, and its setpoint reaches the
+autopilot before the next step, whatever X and the load: the closed loop is the same in sim time.
+A sync point that is not met within ``sync_timeout_s`` of wall time (a tick that publishes nothing,
+a skipped position) is given up and counted.
 """
 
 from __future__ import annotations
@@ -29,7 +41,25 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["ProgressGate", "GateStats"]
+__all__ = ["ProgressGate", "GateStats", "sync_time", "SYNC_EPSILON_S", "SYNC_STRETCH"]
+
+SYNC_EPSILON_S = 1e-6
+"""A sync point's frozen clock stands this far past the position's sim time (`sync_time`)..."""
+SYNC_STRETCH = 1e-8
+"""... plus this fraction of it (10 ns per second: 1 ns per 0.1 s position period)."""
+
+
+def sync_time(sim_t: float) -> float:
+    """The sim time at which the clock is frozen for a position sent at ``sim_t``.
+
+    Not ``sim_t`` itself: a daemon's tick scheduler (`tugswarm.shell.TickScheduler`) mirrors its
+    core's next setpoint due time ``N`` (its last tick + 0.1 s, summed in floats) and, for a position
+    that arrives up to 3 ms before ``N``, waits for the clock to reach ``N``. Frozen exactly on the
+    position grid, ``N - t`` would be a rounding error of either sign, and a clock frozen one ulp
+    before ``N`` never reaches it. Stretched, consecutive sync times of a tug are 0.1 s + 1 ns
+    apart, so ``N`` (the previous one + 0.1 s) is always behind and the daemon ticks at once.
+    """
+    return sim_t * (1.0 + SYNC_STRETCH) + SYNC_EPSILON_S
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,6 +74,14 @@ class GateStats:
     """Sources dropped for silence."""
     by_source: dict[str, int]
     """Stalls per source that was the slowest when the wait began."""
+    syncs: int = 0
+    """Sync points set (`ProgressGate.sync`)."""
+    syncs_exact: int = 0
+    """Sync points met by a tick at exactly the sync time (the daemon saw the frozen clock)."""
+    sync_timeouts: int = 0
+    """Sync points given up after ``sync_timeout_s``."""
+    sync_wall_s: float = 0.0
+    """Wall time the sim waited with a sync point pending [s]."""
 
 
 class ProgressGate:
@@ -54,14 +92,24 @@ class ProgressGate:
             Sources publish at 10 Hz of sim time, so this must exceed 0.1 s plus the delivery delay
             in sim time; it bounds the extra age of every input a daemon sees.
         drop_after_s: a source silent for this long [wall s] is no longer waited for.
+        sync_timeout_s: the longest a sync point is waited for [wall s]; 0 = no sync points.
     """
 
-    def __init__(self, max_lag_s: float = 0.3, drop_after_s: float = 1.0) -> None:
+    SYNC_TOLERANCE_S = 1e-9
+    """A tick this much before a sync time still meets it (float rounding)."""
+
+    def __init__(self, max_lag_s: float = 0.3, drop_after_s: float = 1.0, sync_timeout_s: float = 0.0) -> None:
         if not max_lag_s > 0:
             raise ValueError(f"max_lag_s: must be > 0, got {max_lag_s!r}")
         if not drop_after_s > 0:
             raise ValueError(f"drop_after_s: must be > 0, got {drop_after_s!r}")
-        self.max_lag_s, self.drop_after_s = max_lag_s, drop_after_s
+        if not sync_timeout_s >= 0:
+            raise ValueError(f"sync_timeout_s: must be >= 0, got {sync_timeout_s!r}")
+        self.max_lag_s, self.drop_after_s, self.sync_timeout_s = max_lag_s, drop_after_s, sync_timeout_s
+        self._syncs: dict[str, tuple[float, float]] = {}  # source -> (sync sim t, wall t set)
+        self._sync_counts = {"set": 0, "exact": 0, "timeouts": 0}
+        self._sync_since: float | None = None
+        self._sync_wall_s = 0.0
         self._progress: dict[str, tuple[float, float]] = {}  # source -> (sim t, wall t heard)
         self._stall_since: float | None = None
         self._stalls = 0
@@ -82,10 +130,37 @@ class ProgressGate:
         if old is None and not join:
             return
         self._progress[source] = (sim_t if old is None else max(old[0], sim_t), wall_t)
+        pending = self._syncs.get(source)
+        if pending is not None and sim_t >= pending[0] - self.SYNC_TOLERANCE_S:
+            del self._syncs[source]  # heard after the sync point was set, from a tick at or after it
+            if sim_t <= pending[0] + self.SYNC_TOLERANCE_S:
+                self._sync_counts["exact"] += 1
+
+    def sync(self, source: str, sim_t: float, wall_t: float) -> bool:
+        """``source`` was just sent the input it ticks on, at ``sim_t``: wait for its tick (see the module doc).
+
+        Returns:
+            True if a sync point was set (sync points on, and ``source`` is waited for).
+        """
+        if self.sync_timeout_s <= 0 or source not in self._progress or not math.isfinite(sim_t):
+            return False
+        self._syncs[source] = (sim_t, wall_t)
+        self._sync_counts["set"] += 1
+        return True
+
+    def _sync_pending(self, wall_t: float) -> bool:
+        for source, (_t, since) in list(self._syncs.items()):
+            if source not in self._progress:
+                del self._syncs[source]  # dropped or gone
+            elif wall_t - since > self.sync_timeout_s:
+                del self._syncs[source]
+                self._sync_counts["timeouts"] += 1
+        return bool(self._syncs)
 
     def gone(self, source: str) -> None:
         """``source`` left (its liveliness token went away): stop waiting for it."""
         self._progress.pop(source, None)
+        self._syncs.pop(source, None)
 
     def slowest(self, wall_t: float) -> tuple[str, float] | None:
         """The live source furthest behind and its progress (silent ones are dropped first)."""
@@ -102,6 +177,12 @@ class ProgressGate:
         """True if the sim may step from ``sim_t`` now; keeps the stall statistics."""
         slow = self.slowest(wall_t)
         ok = slow is None or sim_t <= slow[1] + self.max_lag_s
+        syncing = self._sync_pending(wall_t)
+        if syncing and self._sync_since is None:
+            self._sync_since = wall_t
+        elif not syncing and self._sync_since is not None:
+            self._sync_wall_s += max(wall_t - self._sync_since, 0.0)
+            self._sync_since = None
         if ok:
             if self._stall_since is not None:
                 self._stalled_wall_s += max(wall_t - self._stall_since, 0.0)
@@ -111,12 +192,17 @@ class ProgressGate:
             self._stall_since = wall_t
             self._stalls += 1
             self._by_source[slow[0]] = self._by_source.get(slow[0], 0) + 1
-        return ok
+        return ok and not syncing
 
     @property
     def stalled(self) -> bool:
-        """True while the sim waits."""
+        """True while the sim waits for the lag (not for a sync point)."""
         return self._stall_since is not None
+
+    @property
+    def syncing(self) -> list[str]:
+        """The sources whose sync point is pending."""
+        return sorted(self._syncs)
 
     @property
     def sources(self) -> list[str]:
@@ -126,5 +212,9 @@ class ProgressGate:
     def stats(self, wall_t: float) -> GateStats:
         """The statistics so far (an ongoing stall counted up to ``wall_t``)."""
         ongoing = wall_t - self._stall_since if self._stall_since is not None else 0.0
+        sync_ongoing = wall_t - self._sync_since if self._sync_since is not None else 0.0
+        c = self._sync_counts
         return GateStats(stalls=self._stalls, stalled_wall_s=self._stalled_wall_s + max(ongoing, 0.0),
-                         dropped=self._dropped, by_source=dict(sorted(self._by_source.items())))
+                         dropped=self._dropped, by_source=dict(sorted(self._by_source.items())),
+                         syncs=c["set"], syncs_exact=c["exact"], sync_timeouts=c["timeouts"],
+                         sync_wall_s=self._sync_wall_s + max(sync_ongoing, 0.0))

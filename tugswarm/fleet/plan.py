@@ -78,6 +78,8 @@ class LaunchOptions:
     """Sim seconds per wall second (SITL pacing)."""
     status_every_s: float = 0.0
     """SITL status line period (0 = none)."""
+    sync: bool = True
+    """The SITL's sync points (a deterministic position -> setpoint loop in sim time); False: ``--sync-timeout 0``."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.speed <= 1000.0:
@@ -150,6 +152,8 @@ def plan(config: Any, config_path: str, run_dir: str, options: LaunchOptions | N
         argv = (opts.python, "-m", SITL_MODULE, config_path, "--speed", f"{opts.speed:g}", "--run-dir", run_dir)
         if opts.status_every_s > 0:
             argv += ("--status", f"{opts.status_every_s:g}")
+        if not opts.sync:
+            argv += ("--sync-timeout", "0")
         specs.append(ProcessSpec("sitl", "sitl", argv, _ENV, udp + _zenoh_ports(config, "sitl"), restartable=False))
     barge = _cli(opts, "barge", config_path, "--clock", clock, "--log-dir", run_dir)  # DIR/barge/telemetry.tlog
     specs.append(ProcessSpec("barge", "barge", barge, _ENV,

@@ -15,6 +15,12 @@ plus the run directory's ground truth, which only the process holding the world 
   states and statuses, the bridge's pose and status), so ``--speed X`` is an upper bound and a late
   daemon holds the sim instead of falling behind it; ``RUN_DIR/sitl/pacing.json`` says how often and
   how long it held, and for whom. ``--max-lag 0`` turns it off (free-running pacing).
+- **sync points** (``--sync-timeout``, on by default with the time sync): when a tug is sent its own
+  position the clock is frozen at that instant and the world waits until the tug's daemon has ticked
+  on it, so the position -> setpoint loop has the same sim-time delay at every ``--speed``
+  (`tugswarm.fleet.pacing`); ``pacing.json`` also holds the measured loop delays per tug
+  (`sitl.loop_delay.LoopDelays`: the daemon's tick stamp, the setpoint's arrival and the autopilot
+  loop that applies it, each relative to the position, in sim ms). ``--sync-timeout 0`` turns them off.
 
 `truth_message` builds the same `SitlTruth` for the lock-step engine (no zenoh there).
 SIGINT / SIGTERM end it; the files are finished on every exit path. Exit status 0, or 2 on a configuration or port error.
@@ -34,7 +40,8 @@ from tugswarm.config import ConfigError, load_config
 from tugswarm.core.messages import SitlTruth, TruthTug
 from tugswarm.fleet.truth import TruthRecorder
 
-__all__ = ["main", "truth_message", "TRUTH_PUBLISH_HZ", "CLOCK_WALL_HZ", "MAX_LAG_S", "MAX_DEBT_S", "DROP_AFTER_S"]
+__all__ = ["main", "truth_message", "TRUTH_PUBLISH_HZ", "CLOCK_WALL_HZ", "MAX_LAG_S", "MAX_DEBT_S", "DROP_AFTER_S",
+           "SYNC_TIMEOUT_S", "SYNC_HEAD_START_S"]
 
 TRUTH_PUBLISH_HZ = 2.0
 """`SitlTruth` messages per second of sim time."""
@@ -46,6 +53,10 @@ MAX_DEBT_S = 0.1
 """Wall seconds of schedule a late SITL may make up by running unpaced (``--speed`` stays an upper bound)."""
 DROP_AFTER_S = 1.0
 """Default ``--drop-after``: wall seconds of silence after which a daemon is no longer waited for."""
+SYNC_TIMEOUT_S = 0.2
+"""Default ``--sync-timeout``: wall seconds a sync point is waited for (a daemon answers in milliseconds)."""
+SYNC_HEAD_START_S = 0.001
+"""Wall seconds between freezing the clock and sending the positions (zenoh delivers the clock first)."""
 
 
 def truth_message(world: Any, tug_ids: Sequence[str], seq: int) -> SitlTruth:
@@ -86,7 +97,8 @@ def _write_json(path: Path, record: dict[str, Any]) -> None:
     path.write_text(json.dumps(record, indent=1) + "\n")
 
 
-def _pacing_record(bus: Any, server: Any, args: Any, start: tuple[float, float] | None) -> dict[str, Any]:
+def _pacing_record(bus: Any, server: Any, args: Any, start: tuple[float, float] | None,
+                   names: Sequence[str] = ()) -> dict[str, Any]:
     """What the pacing did: the speed achieved, and the conservative sync's waits (JSON-ready)."""
     wall_s = time.monotonic() - start[0] if start else 0.0
     sim_s = server.sim.t - start[1] if start else 0.0
@@ -96,7 +108,12 @@ def _pacing_record(bus: Any, server: Any, args: Any, start: tuple[float, float] 
             "drop_after_s": args.drop_after if gate is not None else None, "wall_s": round(wall_s, 3),
             "sim_s": round(sim_s, 3), "sim_per_wall": round(sim_s / wall_s, 4) if wall_s > 0 else 0.0,
             "stalls": stats.stalls if stats else 0, "held_wall_s": round(server.paused_wall_s, 3),
-            "dropped": stats.dropped if stats else 0, "stalls_by_source": stats.by_source if stats else {}}
+            "dropped": stats.dropped if stats else 0, "stalls_by_source": stats.by_source if stats else {},
+            "sync_timeout_s": args.sync_timeout if gate is not None and gate.sync_timeout_s > 0 else None,
+            "syncs": stats.syncs if stats else 0, "syncs_exact": stats.syncs_exact if stats else 0,
+            "sync_timeouts": stats.sync_timeouts if stats else 0,
+            "sync_wall_s": round(stats.sync_wall_s, 3) if stats else 0.0,
+            "loop_delay": server.loop_delays.summary(dict(enumerate(names))) if server.loop_delays else {}}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -110,11 +127,15 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"sim seconds the world may run past the slowest daemon (default {MAX_LAG_S:g}; 0 = off)")
     parser.add_argument("--drop-after", type=float, default=DROP_AFTER_S, metavar="S",
                         help=f"stop waiting for a daemon silent this many wall seconds (default {DROP_AFTER_S:g})")
+    parser.add_argument("--sync-timeout", type=float, default=SYNC_TIMEOUT_S, metavar="S",
+                        help="freeze the clock at each tug's position until its daemon ticked on it, at most S wall "
+                             f"seconds (default {SYNC_TIMEOUT_S:g}; 0 = off; needs --max-lag > 0)")
     args = parser.parse_args(argv)
     if not args.speed > 0:
         parser.error("--speed: must be > 0 (the fleet follows this clock)")
-    if args.max_lag < 0 or not args.drop_after > 0:
-        parser.error("--max-lag: must be >= 0; --drop-after: must be > 0")
+    if args.max_lag < 0 or not args.drop_after > 0 or args.sync_timeout < 0:
+        parser.error("--max-lag, --sync-timeout: must be >= 0; --drop-after: must be > 0")
+    from sitl.loop_delay import LoopDelays
     from sitl.server import Endpoint, Server
     from sitl.sim import Sim, SimOptions
 
@@ -129,7 +150,8 @@ def main(argv: list[str] | None = None) -> int:
     sysids = [t.sysid for t in cfg.tugs] + [cfg.barge.sysid]
     endpoints = [Endpoint(i, names[i], sysids[i], cfg.sitl.host, cfg.sitl.port(i)) for i in range(len(names))]
     try:
-        server = Server(sim, endpoints, speed=args.speed, clock_hz=1.0 / sim.world.dt, max_debt_s=MAX_DEBT_S)
+        server = Server(sim, endpoints, speed=args.speed, clock_hz=1.0 / sim.world.dt, max_debt_s=MAX_DEBT_S,
+                        sync_head_start_s=SYNC_HEAD_START_S, loop_delays=LoopDelays())
     except OSError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -143,7 +165,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.max_lag > 0:
             from tugswarm.fleet.pacing import ProgressGate
 
-            gate = ProgressGate(max_lag_s=args.max_lag, drop_after_s=args.drop_after)
+            gate = ProgressGate(max_lag_s=args.max_lag, drop_after_s=args.drop_after,
+                                sync_timeout_s=args.sync_timeout)
         try:
             bus = FleetBus(cfg, sim, truth_hz=TRUTH_PUBLISH_HZ, gate=gate)
         except Exception as err:  # zenoh.ZError: a port in use, or no router to connect to
@@ -153,16 +176,19 @@ def main(argv: list[str] | None = None) -> int:
         server.on_clock = hook
         if gate is not None:
             server.gate, server.on_pause = bus.may_step, bus.on_clock
+            if args.sync_timeout > 0:
+                server.on_positions = bus.on_positions
         server.print_banner()
         wall0 = (time.monotonic(), sim.t)
         hook(sim.t, args.speed)  # time zero on the bus, and the first truth row, at once
         server.run(status_every_s=args.status)
     finally:
         recorder.finish(sim.world, sim.autopilots[:-1])
-        pacing = _pacing_record(bus, server, args, wall0)
+        pacing = _pacing_record(bus, server, args, wall0, names)
         _write_json(Path(args.run_dir) / "sitl" / "pacing.json", pacing)
         print(f"stopped at sim t={sim.t:.2f} s ({pacing['sim_per_wall']:.2f} sim s per wall s; held "
-              f"{pacing['held_wall_s']:.1f} s in {pacing['stalls']} waits for late daemons)\n{server.counters_report()}",
+              f"{pacing['held_wall_s']:.1f} s in {pacing['stalls']} waits for late daemons and "
+              f"{pacing['syncs']} sync points, {pacing['sync_timeouts']} timed out)\n{server.counters_report()}",
               flush=True)
         server.close()
         if bus is not None:
