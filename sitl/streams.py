@@ -8,6 +8,12 @@ MAV_CMD_SET_MESSAGE_INTERVAL overrides one message (0 = back to its default, -1 
 1 Hz and the attachment sensor's NAMED_VALUE_INT 2 Hz outside any group. Intervals shorter than the
 caller's poll period are served once per poll (the physics rate caps the send rate).
 
+Due times lie on a grid of sim time: after its first send a message with interval ``T`` is due at the
+multiples of ``T`` (from sim time 0), not at its request time plus multiples of ``T``. So every
+vehicle's 10 Hz messages leave in the same poll, whenever each client asked for them: a fleet's
+daemons read their positions, attitudes and GPS fixes at the same sim instants in every run and at
+every ``--speed`` (the sim-clock sync points, `tugswarm.fleet.pacing`, freeze the clock there).
+
 Pure.
 """
 
@@ -48,6 +54,11 @@ FIXED_DEFAULTS_S: dict[str, float | None] = {
 """Messages outside the groups and their default intervals (None = only on request)."""
 
 _MAX_INTERVAL_S = 60.0
+
+
+def _next_on_grid(t: float, interval: float) -> float:
+    """The first multiple of ``interval`` after ``t`` (sim time 0 is on every grid)."""
+    return (math.floor(t / interval + 1e-9) + 1) * interval
 
 
 class StreamScheduler:
@@ -125,12 +136,12 @@ class StreamScheduler:
                 continue
             due_t = next_due.get(name)
             if due_t is None:
-                next_due[name] = t + interval
+                next_due[name] = _next_on_grid(t, interval)
                 out.append(name)
             elif t + 1e-9 >= due_t:
-                # keep the grid; after a long gap restart from now instead of sending a burst
+                # keep the grid; after a long gap go on from its next point instead of sending a burst
                 nxt = due_t + interval
-                next_due[name] = nxt if nxt > t else t + interval
+                next_due[name] = nxt if nxt > t else _next_on_grid(t, interval)
                 out.append(name)
         self.next_due_s = min(next_due.values(), default=math.inf)
         return out

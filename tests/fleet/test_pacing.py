@@ -260,3 +260,29 @@ def test_the_server_asks_for_sync_points_before_it_sends_positions_and_measures_
     # read while the world stood at the position's time, used by the very next autopilot loop
     assert summary["arrival_ms"]["max"] == 0.0
     assert summary["applied_hist_ms"] == {"10": summary["setpoints"]}
+
+
+def test_streams_requested_at_different_times_leave_at_the_same_sim_instants() -> None:
+    """Telemetry due times on a sim-time grid: whenever a daemon asked, its positions share the others' instants."""
+    from sitl.params import ParamTable
+    from sitl.streams import StreamScheduler
+
+    names = frozenset({"GLOBAL_POSITION_INT", "ATTITUDE", "GPS_RAW_INT", "HEARTBEAT"})
+    sent: dict[float, list[tuple[str, float]]] = {}
+    for asked_at in (0.37, 1.13, 2.91):
+        sched = StreamScheduler(ParamTable(), names)
+        requested = False
+        for k in range(1, 500, 2):  # polls after each 50 Hz autopilot loop of 10 ms steps: t = 0.01, 0.03, ...
+            t = k * 0.01
+            if not requested and t >= asked_at:
+                sched.set_interval("GLOBAL_POSITION_INT", 0.1)
+                sched.set_interval("ATTITUDE", 0.1)
+                sched.set_interval("GPS_RAW_INT", 0.2)
+                requested = True
+            sent[asked_at] = sent.get(asked_at, []) + [(n, round(t, 6)) for n in sched.due(t) if requested]
+    after = {a: [(n, t) for n, t in s if t > 3.0] for a, s in sent.items()}
+    assert after[0.37] == after[1.13] == after[2.91] and after[0.37]
+    positions = [t for n, t in after[0.37] if n == "GLOBAL_POSITION_INT"]
+    assert positions == [round(3.01 + 0.1 * i, 6) for i in range(len(positions))]  # the poll after each 0.1 s
+    attitudes = [t for n, t in after[0.37] if n == "ATTITUDE"]
+    assert attitudes == positions  # in the same datagram as the position: read at the same frozen instant

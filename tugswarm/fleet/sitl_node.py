@@ -53,9 +53,9 @@ MAX_DEBT_S = 0.1
 """Wall seconds of schedule a late SITL may make up by running unpaced (``--speed`` stays an upper bound)."""
 DROP_AFTER_S = 1.0
 """Default ``--drop-after``: wall seconds of silence after which a daemon is no longer waited for."""
-SYNC_TIMEOUT_S = 0.2
+SYNC_TIMEOUT_S = 0.1
 """Default ``--sync-timeout``: wall seconds a sync point is waited for (a daemon answers in milliseconds)."""
-SYNC_HEAD_START_S = 0.001
+SYNC_HEAD_START_S = 0.003
 """Wall seconds between freezing the clock and sending the positions (zenoh delivers the clock first)."""
 
 
