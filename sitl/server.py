@@ -26,6 +26,9 @@ on_positions`): after an autopilot loop, before the datagrams go out, ``on_posit
 is told which vehicles are about to receive a ``GLOBAL_POSITION_INT``; if it returns True (it froze
 the followers' clock and set sync points on the gate) the server waits ``sync_head_start_s`` of wall
 time before sending, so the frozen clock reaches the daemons before their positions do.
+With ``hold_for_clients`` the world does not step until every endpoint has heard a client (a fleet:
+every daemon and the bridge connected), announced as a pause; so a fleet's start-up costs no sim
+time, whatever X and however long its processes take to start.
 ``loop_delays`` (a `sitl.loop_delay.LoopDelays`) records the position -> setpoint delays in sim time.
 
 SIGINT and SIGTERM stop the loop; sockets are closed and per-vehicle counters printed.
@@ -79,7 +82,8 @@ class Server:
                  on_pause: Callable[[float, float], None] | None = None, max_debt_s: float = math.inf,
                  pause_repeat_s: float = 0.25,
                  on_positions: Callable[[float, list[int]], bool] | None = None,
-                 sync_head_start_s: float = 0.001, loop_delays: LoopDelays | None = None) -> None:
+                 sync_head_start_s: float = 0.001, loop_delays: LoopDelays | None = None,
+                 hold_for_clients: bool = False) -> None:
         if len(endpoints) != len(sim.vehicles):
             raise ValueError(f"endpoints: need {len(sim.vehicles)}, got {len(endpoints)}")
         if speed < 0:
@@ -93,6 +97,8 @@ class Server:
         self.gate, self.on_pause = gate, on_pause
         self.max_debt_s, self.pause_repeat_s = max_debt_s, pause_repeat_s
         self.on_positions, self.sync_head_start_s, self.loop_delays = on_positions, sync_head_start_s, loop_delays
+        self.hold_for_clients = hold_for_clients
+        self._heard: set[int] = set()
         self.paused_wall_s = 0.0
         """Wall time spent held by the gate [s]."""
         self.stopping = False
@@ -143,6 +149,7 @@ class Server:
                 except OSError:  # e.g. ICMP port unreachable from a vanished client (Linux reports it)
                     break
                 sim.receive(i, data, addr)
+                self._heard.add(i)
                 if self.loop_delays is not None:
                     self.loop_delays.received(i, sim.t, self._next_loop_t(), data)
 
@@ -181,7 +188,8 @@ class Server:
         next_announce = 0.0
         while not self.stopping and (duration_s is None or sim.t - sim_start < duration_s - 1e-9):
             self._drain()
-            if self.gate is not None and not self.gate(sim.t):
+            waiting = self.hold_for_clients and len(self._heard) < len(self.socks)
+            if waiting or (self.gate is not None and not self.gate(sim.t)):
                 now = time.monotonic()
                 if pause_since is None:
                     pause_since, next_announce = now, now

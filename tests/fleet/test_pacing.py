@@ -286,3 +286,58 @@ def test_streams_requested_at_different_times_leave_at_the_same_sim_instants() -
     assert positions == [round(3.01 + 0.1 * i, 6) for i in range(len(positions))]  # the poll after each 0.1 s
     attitudes = [t for n, t in after[0.37] if n == "ATTITUDE"]
     assert attitudes == positions  # in the same datagram as the position: read at the same frozen instant
+
+
+def test_start_goes_out_at_a_fixed_sim_time_halfway_between_telemetry_instants() -> None:
+    from tugswarm.fleet.pacing import START_NOT_BEFORE_S, start_time
+
+    # a fleet ready at 1.7 s (real time) or at 4.9 s (a slow start) starts at the same instant
+    assert start_time(1.7) == start_time(4.9) == pytest.approx(START_NOT_BEFORE_S + 0.06)
+    assert start_time(5.06) == pytest.approx(5.06)
+    assert start_time(5.07) == pytest.approx(6.06)  # ready later: the next whole second
+    assert start_time(12.5) == pytest.approx(13.06)
+    for ready in (0.0, 3.3, 7.77, 20.01):
+        t = start_time(ready)
+        assert t >= ready and abs((t - 0.01) % 0.1 - 0.05) < 1e-9  # 50 ms from the positions polled at .x1
+
+
+def test_a_held_server_does_not_step_before_every_endpoint_has_a_client() -> None:
+    from pymavlink.dialects.v20 import ardupilotmega as ml
+
+    from sitl.server import Endpoint, Server
+    from sitl.sim import Sim
+    from tugswarm.config import load_config
+
+    cfg = load_config(ROOT / "configs" / "demo.toml")
+    sim = Sim.from_config(cfg)
+    n = len(cfg.tugs) + 1
+    base = free_block(socket.SOCK_DGRAM, n, 10)
+    endpoints = [Endpoint(i, f"v{i}", 1 + i, "127.0.0.1", base + 10 * i) for i in range(n)]
+    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    client.bind(("127.0.0.1", 0))
+    mav = ml.MAVLink(None, srcSystem=1, srcComponent=191)
+    pauses: list[tuple[float, float]] = []
+
+    server = Server(sim, endpoints, speed=0.0, out=io.StringIO(), on_pause=lambda t, v: pauses.append((t, v)),
+                    hold_for_clients=True, pause_repeat_s=0.0)
+    try:
+        client.sendto(mav.heartbeat_encode(18, 8, 0, 0, 0).pack(mav), ("127.0.0.1", endpoints[0].port))
+        import threading  # the other clients connect while the server runs (holds)
+
+        def connect_rest() -> None:
+            import time
+
+            time.sleep(0.3)
+            for ep in endpoints[1:]:
+                client.sendto(mav.heartbeat_encode(18, 8, 0, 0, 0).pack(mav), ("127.0.0.1", ep.port))
+
+        threading.Thread(target=connect_rest, daemon=True).start()
+        server.run(duration_s=0.2)
+    finally:
+        server.close()
+        client.close()
+    assert sim.t == pytest.approx(0.2)
+    held = [p for p in pauses if p[1] == 0.0]
+    assert held and all(t == 0.0 for t, _ in held)  # held at time zero, announced as a pause
+    assert pauses[-1] == (0.0, server.speed)  # the resumption, then it ran
+    assert server.paused_wall_s >= 0.25  # it waited for the clients that came 0.3 s later

@@ -7,7 +7,8 @@
    role of `tugswarm.zenoh_plan`), follow the SITL's sim clock, subscribe to every tug's status
    and state, the barge bridge's status and the SITL truth;
 3. loop every 50 ms: feed the `FleetMonitor`, reap children (restarts), send START once every tug
-   reports WAITING (re-sent, identical, every second while a tug still waits: a tug acts on one
+   reports WAITING, with a SITL at a fixed sim time (`tugswarm.fleet.pacing.start_time`: 5.06 s, or
+   the next whole second + 0.06 s if the fleet was ready later; the loop then wakes on time) (re-sent, identical, every second while a tug still waits: a tug acts on one
    (issuer, t, seq) once), end on grasp / sim timeout / a stop signal / the SITL dying, print the
    status line about every second;
 4. on every exit path (``finally``): the fleet HOLD command (reliable, three times), a short wait
@@ -27,6 +28,7 @@ from tugswarm.codec import payloads
 from tugswarm.codec.errors import DecodeError
 from tugswarm.core.messages import FleetCommand, FleetCommandKind, Phase
 from tugswarm.fleet import rundir
+from tugswarm.fleet.pacing import start_time
 from tugswarm.fleet.plan import LaunchOptions, fleet_ports, plan
 from tugswarm.fleet.status import ISSUER, FleetMonitor
 from tugswarm.fleet.supervisor import Supervisor, busy_ports, wait_ports_free
@@ -67,6 +69,7 @@ class LiveLaunch:
         self.events: list[dict[str, Any]] = []
         self._cmd_seq = 0
         self._start_cmd: bytes | None = None
+        self._start_at: float | None = None
 
     # ------------------------------------------------------------------ helpers
     def say(self, text: str) -> None:
@@ -131,6 +134,23 @@ class LiveLaunch:
         self.say(f"{kind.name} sent (t={msg.t:.2f} s)")
         return data
 
+    def _start_due(self, now: float) -> bool:
+        """The fleet is ready: is it time for START? With a SITL, at a fixed sim time (`pacing.start_time`)."""
+        if not self.sim:
+            return True
+        if self._start_at is None:
+            self._start_at = start_time(now)
+            self.say(f"fleet ready at t={now:.2f} s; START at t={self._start_at:.2f} s")
+        return now >= self._start_at
+
+    def _poll_wait(self, now: float | None) -> float:
+        """Wall seconds until the next loop: _POLL_S, or less to send START on time (X = 5: 0.25 sim s per poll)."""
+        if self._start_at is None or self._start_cmd is not None or now is None:
+            return _POLL_S
+        from tugswarm.shell import wall_delay
+
+        return min(_POLL_S, max(wall_delay(self.clock, self._start_at - now), 0.0005))
+
     def _sim_time(self) -> float | None:
         truth = self.monitor.truth
         return truth.t if truth is not None else self.now()
@@ -168,7 +188,7 @@ class LiveLaunch:
                     self.say("the SITL exited: ending the launch")
                     break
                 now = self.now()
-                if start_t is None and now is not None and self.monitor.all_in(Phase.WAITING):
+                if start_t is None and now is not None and self.monitor.all_in(Phase.WAITING) and self._start_due(now):
                     self._start_cmd = self.command(FleetCommandKind.START)
                     start_t = now
                     next_start_repeat = time.monotonic() + 1.0
@@ -199,7 +219,7 @@ class LiveLaunch:
                     self.say(self.monitor.line(now if now is not None else 0.0))
                     self.monitor.extra_warnings.clear()
                     next_line = time.monotonic() + 1.0
-                time.sleep(_POLL_S)
+                time.sleep(self._poll_wait(now))
             end_t = self._sim_time()
         except Exception as err:  # a launcher bug or a dead zenoh: still HOLD, stop and summarise
             import traceback

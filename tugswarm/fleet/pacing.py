@@ -41,7 +41,30 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["ProgressGate", "GateStats", "sync_time", "SYNC_EPSILON_S", "SYNC_STRETCH"]
+__all__ = ["ProgressGate", "GateStats", "sync_time", "start_time", "SYNC_EPSILON_S", "SYNC_STRETCH",
+           "START_NOT_BEFORE_S", "START_GRID_S", "START_PHASE_S"]
+
+START_NOT_BEFORE_S = 5.0
+"""The launcher's START goes out at this sim time or later (`start_time`)."""
+START_GRID_S = 1.0
+"""... on this grid of sim time ..."""
+START_PHASE_S = 0.06
+"""... this far past it: halfway between two 10 Hz telemetry instants (polled 10 ms past each 0.1 s)."""
+
+
+def start_time(ready_t: float) -> float:
+    """When the launcher sends START to a fleet that got ready at sim time ``ready_t``.
+
+    The world's noise is drawn step by step, so a fleet that starts at another sim time meets another
+    realisation of it (and the capture law's landing choice depends on it: lock-step runs of one seed
+    with START 1 s apart land up to 2 cm apart, and one tug circled for 40 s in one of them). A live
+    fleet gets ready at a time that depends on how fast its processes start (wall time) and on X,
+    so the launcher waits for a fixed instant: ``START_NOT_BEFORE_S`` (plus the phase), or the next
+    point of the grid if the fleet was ready later. Halfway between telemetry instants, the command
+    reaches every daemon between two of its ticks, so they all begin on the same one.
+    """
+    k = max(START_NOT_BEFORE_S, math.ceil((ready_t - START_PHASE_S) / START_GRID_S - 1e-9) * START_GRID_S)
+    return k + START_PHASE_S
 
 SYNC_EPSILON_S = 1e-6
 """A sync point's frozen clock stands this far past the position's sim time (`sync_time`)..."""

@@ -20,7 +20,9 @@ plus the run directory's ground truth, which only the process holding the world 
   on it, so the position -> setpoint loop has the same sim-time delay at every ``--speed``
   (`tugswarm.fleet.pacing`); ``pacing.json`` also holds the measured loop delays per tug
   (`sitl.loop_delay.LoopDelays`: the daemon's tick stamp, the setpoint's arrival and the autopilot
-  loop that applies it, each relative to the position, in sim ms). ``--sync-timeout 0`` turns them off.
+  loop that applies it, each relative to the position, in sim ms). With them the world also waits at
+  t = 0 until every endpoint has a client (every daemon and the bridge connected): start-up costs no
+  sim time. ``--sync-timeout 0`` turns both off.
 
 `truth_message` builds the same `SitlTruth` for the lock-step engine (no zenoh there).
 SIGINT / SIGTERM end it; the files are finished on every exit path. Exit status 0, or 2 on a configuration or port error.
@@ -53,7 +55,7 @@ MAX_DEBT_S = 0.1
 """Wall seconds of schedule a late SITL may make up by running unpaced (``--speed`` stays an upper bound)."""
 DROP_AFTER_S = 1.0
 """Default ``--drop-after``: wall seconds of silence after which a daemon is no longer waited for."""
-SYNC_TIMEOUT_S = 0.1
+SYNC_TIMEOUT_S = 0.25
 """Default ``--sync-timeout``: wall seconds a sync point is waited for (a daemon answers in milliseconds)."""
 SYNC_HEAD_START_S = 0.003
 """Wall seconds between freezing the clock and sending the positions (zenoh delivers the clock first)."""
@@ -178,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
             server.gate, server.on_pause = bus.may_step, bus.on_clock
             if args.sync_timeout > 0:
                 server.on_positions = bus.on_positions
+                server.hold_for_clients = True  # start-up costs no sim time: every run starts alike
         server.print_banner()
         wall0 = (time.monotonic(), sim.t)
         hook(sim.t, args.speed)  # time zero on the bus, and the first truth row, at once
