@@ -28,7 +28,7 @@ from typing import Any
 
 from tugswarm.codec import payloads
 from tugswarm.codec.errors import DecodeError
-from tugswarm.core.messages import SimClock, SitlTruth, TruthTug
+from tugswarm.core.messages import FleetCommandKind, Phase, SimClock, SitlTruth, TruthTug
 from tugswarm.fleet.pacing import sync_time
 from tugswarm.transport.zenoh_bus import ZenohBus
 from tugswarm.zenoh_plan import plan
@@ -44,7 +44,7 @@ class FleetBus:
     """
 
     def __init__(self, config: Any, sim: Any, *, truth_hz: float = 5.0, retry_s: float = 10.0,
-                 gate: Any = None, wall: Any = None) -> None:
+                 gate: Any = None, wall: Any = None, start_hold: Any = None) -> None:
         p = plan(config, "sitl")
         self.sim = sim
         self.ids = [t.id for t in config.tugs]
@@ -61,6 +61,8 @@ class FleetBus:
         self._seq = {"clock": 0, "truth": 0}
         self._clock_floor = -math.inf  # the latest time announced: the clock never goes back
         self.gate = gate
+        self.start_hold = start_hold
+        """A `tugswarm.fleet.pacing.StartHold` (with the gate): the world waits for START at its instant."""
         self._wall = wall
         self._progress_kinds: dict[str, tuple[str, str, bool]] = {}  # key -> (kind, source, joins)
         if gate is not None:
@@ -79,13 +81,25 @@ class FleetBus:
             self.bus.subscribe(payloads.barge_pose_key(fleet), capacity=256)
             self.bus.subscribe(barge_status_key(fleet), capacity=64)
             self.bus.watch(payloads.alive_pattern(fleet, "*"))
+            self._cmd_key = payloads.cmd_key(fleet)
+            self.bus.subscribe(self._cmd_key, capacity=64)
             self.bad_progress = 0
             """Progress samples that did not decode."""
 
     def may_step(self, sim_t: float) -> bool:
         """The server's gate: take the fleet's progress, then may the world step from ``sim_t``?"""
         gate, wall_t = self.gate, self._wall()
+        hold = self.start_hold
         for s in self.bus.poll():
+            if s.key == self._cmd_key:
+                if hold is not None:
+                    try:
+                        cmd = payloads.decode("fleet-cmd", s.payload)
+                    except DecodeError:
+                        continue
+                    if cmd.kind == FleetCommandKind.START:
+                        hold.started(wall_t)
+                continue
             known = self._progress_kinds.get(s.key)
             if known is None:
                 continue
@@ -95,12 +109,15 @@ class FleetBus:
                 self.bad_progress += 1
                 continue
             gate.progress(known[1], float(msg.t), wall_t, join=known[2])
+            if hold is not None and known[0] == "tug-status" and known[1].startswith("tug/"):
+                hold.status(known[1][4:], msg.phase == Phase.WAITING)
         for p in self.bus.poll_presence():
             parsed = payloads.parse_alive_key(p.key)
             if parsed is not None and not p.alive:
                 role, node = parsed[1], parsed[2]
                 gate.gone(f"tug/{node}" if role == "tug" else role)
-        return gate.may_step(sim_t, wall_t)
+        ok = gate.may_step(sim_t, wall_t)
+        return (hold is None or hold.may_step(sim_t, wall_t)) and ok
 
     def on_positions(self, sim_t: float, indices: list[int]) -> bool:
         """The server's sync hook: vehicles ``indices`` are about to get a position at ``sim_t``.

@@ -341,3 +341,25 @@ def test_a_held_server_does_not_step_before_every_endpoint_has_a_client() -> Non
     assert held and all(t == 0.0 for t, _ in held)  # held at time zero, announced as a pause
     assert pauses[-1] == (0.0, server.speed)  # the resumption, then it ran
     assert server.paused_wall_s >= 0.25  # it waited for the clients that came 0.3 s later
+
+
+def test_the_world_stands_at_the_start_instant_until_start_has_landed() -> None:
+    from tugswarm.fleet.pacing import StartHold
+
+    hold = StartHold(["a", "b"], settle_s=0.1, wait_s=2.0)
+    assert hold.may_step(0.3, wall_t=0.0)  # nobody ready yet
+    hold.status("a", True)
+    assert hold.may_step(0.31, 0.0)
+    hold.status("b", True)  # the fleet is ready at 0.32 s: START belongs at 5.06 s
+    assert hold.may_step(0.32, 0.0) and hold.may_step(5.05, 1.0)
+    assert not hold.may_step(5.06, 1.0)  # stands at the instant
+    assert not hold.may_step(5.06, 1.5)
+    hold.started(wall_t=1.6)  # the launcher's START, sent on the frozen clock
+    assert not hold.may_step(5.06, 1.65)  # the daemons drain it meanwhile
+    assert hold.may_step(5.06, 1.71) and hold.outcome == "started"
+    assert hold.may_step(6.06, 9.0)  # once only
+
+    lost = StartHold(["a"], settle_s=0.1, wait_s=2.0)
+    lost.status("a", True)
+    assert lost.may_step(4.0, 0.0) and not lost.may_step(5.06, 0.0)
+    assert lost.may_step(5.06, 2.01) and lost.outcome == "no START"  # no launcher (or a later instant)

@@ -141,7 +141,7 @@ class LiveLaunch:
         if self._start_at is None:
             self._start_at = start_time(now)
             self.say(f"fleet ready at t={now:.2f} s; START at t={self._start_at:.2f} s")
-        return now >= self._start_at
+        return now >= self._start_at - 1e-6  # the SITL stands at the instant (StartHold): its step time may round below
 
     def _poll_wait(self, now: float | None) -> float:
         """Wall seconds until the next loop: _POLL_S, or less to send START on time (X = 5: 0.25 sim s per poll)."""

@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["ProgressGate", "GateStats", "sync_time", "start_time", "SYNC_EPSILON_S", "SYNC_STRETCH",
+__all__ = ["ProgressGate", "GateStats", "StartHold", "sync_time", "start_time", "SYNC_EPSILON_S", "SYNC_STRETCH",
            "START_NOT_BEFORE_S", "START_GRID_S", "START_PHASE_S"]
 
 START_NOT_BEFORE_S = 5.0
@@ -241,3 +241,67 @@ class ProgressGate:
                          dropped=self._dropped, by_source=dict(sorted(self._by_source.items())),
                          syncs=c["set"], syncs_exact=c["exact"], sync_timeouts=c["timeouts"],
                          sync_wall_s=self._sync_wall_s + max(sync_ongoing, 0.0))
+
+
+class StartHold:
+    """The SITL's side of a START at a fixed sim time: the world stands at the START instant until it has landed.
+
+    A daemon drains zenoh only between its ticks, and with telemetry on the grid it sleeps from one
+    position to the next: a START that arrives shortly before a tick is acted on at that tick or at
+    the next one, depending on whether the daemon happened to wake in between (live runs began
+    0.1 to 0.3 s apart). So once every tug reports WAITING, the world does not step past the next
+    START instant (`start_time`) until the START command has been seen and ``settle_s`` of wall time
+    has passed (daemons wake every 50 ms of wall time while the clock stands still, and drain their
+    samples): every daemon has it before its next tick. Given up after ``wait_s`` without a START
+    (a launcher that decided on a later instant, or none: ``tugswarm sitl`` under MAVProxy).
+
+    Args:
+        tugs: the tug ids whose WAITING is awaited.
+        settle_s: wall seconds between seeing START and stepping on.
+        wait_s: wall seconds to wait for a START at the instant.
+    """
+
+    def __init__(self, tugs: list[str], settle_s: float = 0.1, wait_s: float = 2.0) -> None:
+        self._waiting = dict.fromkeys(tugs, False)
+        self.settle_s, self.wait_s = settle_s, wait_s
+        self._instant: float | None = None
+        self._held_since: float | None = None
+        self._start_seen: float | None = None
+        self.done = False
+        self.outcome = "not reached"
+        """``"started"``, ``"no START"`` (given up) or ``"not reached"``."""
+
+    def status(self, tug: str, waiting: bool) -> None:
+        """A tug's latest status says WAITING (or not)."""
+        if tug in self._waiting:
+            self._waiting[tug] = waiting
+
+    def started(self, wall_t: float) -> None:
+        """The fleet's START command was seen."""
+        if self._start_seen is None:
+            self._start_seen = wall_t
+
+    def may_step(self, sim_t: float, wall_t: float) -> bool:
+        """True if the world may step from ``sim_t`` now."""
+        if self.done:
+            return True
+        if self._instant is None:
+            if self._start_seen is not None:  # a START before the fleet looked ready to us: nothing to align
+                self.done, self.outcome = True, "started"
+                return True
+            if not self._waiting or not all(self._waiting.values()):
+                return True
+            self._instant = start_time(sim_t)
+        if sim_t < self._instant - 1e-6:
+            return True
+        if self._held_since is None:
+            self._held_since = wall_t
+        if self._start_seen is not None:
+            if wall_t - max(self._start_seen, self._held_since) >= self.settle_s:
+                self.done, self.outcome = True, "started"
+                return True
+            return False
+        if wall_t - self._held_since >= self.wait_s:
+            self.done, self.outcome = True, "no START"
+            return True
+        return False

@@ -22,7 +22,9 @@ plus the run directory's ground truth, which only the process holding the world 
   (`sitl.loop_delay.LoopDelays`: the daemon's tick stamp, the setpoint's arrival and the autopilot
   loop that applies it, each relative to the position, in sim ms). With them the world also waits at
   t = 0 until every endpoint has a client (every daemon and the bridge connected): start-up costs no
-  sim time. ``--sync-timeout 0`` turns both off.
+  sim time; and once every tug is WAITING, the world stands at the launcher's START instant
+  (`tugswarm.fleet.pacing.StartHold`) until the START has reached every daemon. ``--sync-timeout 0``
+  turns all three off.
 
 `truth_message` builds the same `SitlTruth` for the lock-step engine (no zenoh there).
 SIGINT / SIGTERM end it; the files are finished on every exit path. Exit status 0, or 2 on a configuration or port error.
@@ -115,6 +117,7 @@ def _pacing_record(bus: Any, server: Any, args: Any, start: tuple[float, float] 
             "syncs": stats.syncs if stats else 0, "syncs_exact": stats.syncs_exact if stats else 0,
             "sync_timeouts": stats.sync_timeouts if stats else 0,
             "sync_wall_s": round(stats.sync_wall_s, 3) if stats else 0.0,
+            "start_hold": bus.start_hold.outcome if bus is not None and bus.start_hold is not None else None,
             "loop_delay": server.loop_delays.summary(dict(enumerate(names))) if server.loop_delays else {}}
 
 
@@ -170,7 +173,12 @@ def main(argv: list[str] | None = None) -> int:
             gate = ProgressGate(max_lag_s=args.max_lag, drop_after_s=args.drop_after,
                                 sync_timeout_s=args.sync_timeout)
         try:
-            bus = FleetBus(cfg, sim, truth_hz=TRUTH_PUBLISH_HZ, gate=gate)
+            hold = None
+            if gate is not None and args.sync_timeout > 0:
+                from tugswarm.fleet.pacing import StartHold
+
+                hold = StartHold([t.id for t in cfg.tugs])
+            bus = FleetBus(cfg, sim, truth_hz=TRUTH_PUBLISH_HZ, gate=gate, start_hold=hold)
         except Exception as err:  # zenoh.ZError: a port in use, or no router to connect to
             print(f"error: zenoh: {err}", file=sys.stderr)
             return 2
