@@ -1,4 +1,4 @@
-"""``tugswarm launch [CONFIG] [--speed X] [--lockstep] [--timeout S] [--runs-dir D] [--no-status]``.
+"""``tugswarm launch [CONFIG] [--speed X] [--lockstep] [--timeout S] [--runs-dir D] [--no-status] [--no-sync]``.
 
 A whole fleet from one TOML file (default: the embedded demo, ``tugswarm/data/demo.toml``, three
 tugs around the paper's Fig. 1 barge). The run directory ``runs/<UTC time>-<config name>/`` gets the
