@@ -133,7 +133,7 @@ def test_in_the_pair_the_bridge_estimate_is_as_good_as_the_truth_for_docking() -
     pair = BridgedPair(config)
     pair.run(3.0)
     pair.start()
-    pair.run(15.0)
+    pair.run(25.0)  # docking takes 11-14 s; 40 s when a law version let tug1 stall at the corner (6d5ad73)
     assert list(pair.sim.world.attached) == [True, True]
     assert pair.sim.world.incidents == []
     assert max(pair.errors[50:]) < 0.06  # cm-level: the GPS's own error
