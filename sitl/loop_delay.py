@@ -59,9 +59,9 @@ class LoopDelays:
         self.samples: dict[int, list[tuple[float, float, float]]] = {}
         """Index -> [(stamp, arrival, applied) delay [s]] per setpoint."""
 
-    def sent(self, index: int, sim_t: float, data: bytes) -> None:
-        """A datagram went to vehicle ``index``'s clients at ``sim_t``."""
-        if any(msg_id == GLOBAL_POSITION_INT for msg_id, _ in frame_ids(data)):
+    def positions_sent(self, indices: list[int], sim_t: float) -> None:
+        """Vehicles ``indices`` were sent a ``GLOBAL_POSITION_INT`` at ``sim_t``."""
+        for index in indices:
             self._last_position[index] = sim_t
 
     def received(self, index: int, sim_t: float, apply_t: float, data: bytes) -> None:

@@ -151,27 +151,22 @@ class Server:
                 sim.receive(i, data, addr)
                 self._heard.add(i)
                 if self.loop_delays is not None:
-                    self.loop_delays.received(i, sim.t, self._next_loop_t(), data)
-
-    def _next_loop_t(self) -> float:
-        """Sim time of the next autopilot loop (what a command received now first acts in)."""
-        sim = self.sim
-        every = sim._loop_every
-        return (sim.world.step_count + (-sim.world.step_count) % every) * sim.world.dt
+                    self.loop_delays.received(i, sim.t, sim.next_loop_t, data)
 
     def _send(self) -> None:
         sim = self.sim
         batches = [sim.poll(i) for i in range(len(self.socks))]
-        if self.on_positions is not None:
+        if self.on_positions is not None or self.loop_delays is not None:
             # which vehicles get a position now (a daemon ticks on it): the sync points of this step
             positions = [i for i, batch in enumerate(batches)
                          if any(msg_id == GLOBAL_POSITION_INT for _, data in batch for msg_id, _ in frame_ids(data))]
-            if positions and self.on_positions(sim.t, positions) and self.sync_head_start_s > 0:
+            if self.loop_delays is not None:
+                self.loop_delays.positions_sent(positions, sim.t)
+            if (positions and self.on_positions is not None and self.on_positions(sim.t, positions)
+                    and self.sync_head_start_s > 0):
                 time.sleep(self.sync_head_start_s)
-        for i, (sock, batch) in enumerate(zip(self.socks, batches, strict=True)):
+        for sock, batch in zip(self.socks, batches, strict=True):
             for addr, data in batch:
-                if self.loop_delays is not None:
-                    self.loop_delays.sent(i, sim.t, data)
                 try:
                     sock.sendto(data, addr)
                 except OSError:

@@ -157,6 +157,12 @@ class Sim:
         """True when the next :meth:`step` runs the autopilots (poll telemetry right after it)."""
         return self.world.step_count % self._loop_every == 0
 
+    @property
+    def next_loop_t(self) -> float:
+        """Sim time of the next autopilot loop: where a command received now first acts."""
+        n = self.world.step_count
+        return (n + (-n) % self._loop_every) * self.world.dt
+
     def receive(self, index: int, data: bytes, client: Hashable) -> None:
         self.vehicles[index].receive(data, client, self.world.t)
 

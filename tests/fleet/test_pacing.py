@@ -204,24 +204,30 @@ def test_a_daemon_on_a_clock_frozen_at_each_sync_time_ticks_on_every_position_at
     assert sync_time(300.0) - 300.0 < 1e-5  # a few microseconds, far below a 10 ms step
 
 
-def test_the_server_asks_for_sync_points_before_it_sends_positions_and_measures_the_loop() -> None:
-    """A client plays a daemon: it answers each position with a setpoint while the gate holds the world."""
+def _demo_sitl_and_a_client():  # noqa: ANN202
+    """The demo's SITL world, an endpoint per vehicle on free ports, and a UDP client socket that plays a daemon."""
     from pymavlink.dialects.v20 import ardupilotmega as ml
 
-    from sitl.loop_delay import LoopDelays, frame_ids
-    from sitl.server import Endpoint, Server
+    from sitl.server import Endpoint
     from sitl.sim import Sim
     from tugswarm.config import load_config
 
     cfg = load_config(ROOT / "configs" / "demo.toml")
-    sim = Sim.from_config(cfg)
     n = len(cfg.tugs) + 1
     base = free_block(socket.SOCK_DGRAM, n, 10)
     endpoints = [Endpoint(i, f"v{i}", 1 + i, "127.0.0.1", base + 10 * i) for i in range(n)]
     client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     client.bind(("127.0.0.1", 0))
+    return Sim.from_config(cfg), endpoints, client, ml.MAVLink(None, srcSystem=1, srcComponent=191)
+
+
+def test_the_server_asks_for_sync_points_before_it_sends_positions_and_measures_the_loop() -> None:
+    """A client plays a daemon: it answers each position with a setpoint while the gate holds the world."""
+    from sitl.loop_delay import LoopDelays, frame_ids
+    from sitl.server import Server
+
+    sim, endpoints, client, mav = _demo_sitl_and_a_client()
     client.settimeout(1.0)
-    mav = ml.MAVLink(None, srcSystem=1, srcComponent=191)
     syncs: list[tuple[float, list[int]]] = []
     pending: list[float] = []
     answered: list[float] = []
@@ -302,20 +308,9 @@ def test_start_goes_out_at_a_fixed_sim_time_halfway_between_telemetry_instants()
 
 
 def test_a_held_server_does_not_step_before_every_endpoint_has_a_client() -> None:
-    from pymavlink.dialects.v20 import ardupilotmega as ml
+    from sitl.server import Server
 
-    from sitl.server import Endpoint, Server
-    from sitl.sim import Sim
-    from tugswarm.config import load_config
-
-    cfg = load_config(ROOT / "configs" / "demo.toml")
-    sim = Sim.from_config(cfg)
-    n = len(cfg.tugs) + 1
-    base = free_block(socket.SOCK_DGRAM, n, 10)
-    endpoints = [Endpoint(i, f"v{i}", 1 + i, "127.0.0.1", base + 10 * i) for i in range(n)]
-    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    client.bind(("127.0.0.1", 0))
-    mav = ml.MAVLink(None, srcSystem=1, srcComponent=191)
+    sim, endpoints, client, mav = _demo_sitl_and_a_client()
     pauses: list[tuple[float, float]] = []
 
     server = Server(sim, endpoints, speed=0.0, out=io.StringIO(), on_pause=lambda t, v: pauses.append((t, v)),

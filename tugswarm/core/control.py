@@ -269,7 +269,7 @@ def delivered_approach_limit(
     speed_mps: float, own: OwnEstimate, bow_lever_m: float, boundary: BoundaryPoint, clearance_m: float,
     barge: BargeEstimate, params: ControlParams,
 ) -> float:
-    """The forward speed, cut so that the boat's motion along its *heading* obeys the docking cap (module doc, 4).
+    """The forward speed, cut so that the boat's motion along its *heading* obeys the docking cap (module doc, 6).
 
     The boat moves along its heading, not along the field velocity: turning near the hull, a tug
     whose field velocity slides along the hull but whose bow points into it closes on the hull at

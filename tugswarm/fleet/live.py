@@ -28,7 +28,7 @@ from tugswarm.codec import payloads
 from tugswarm.codec.errors import DecodeError
 from tugswarm.core.messages import FleetCommand, FleetCommandKind, Phase
 from tugswarm.fleet import rundir
-from tugswarm.fleet.pacing import start_time
+from tugswarm.fleet.pacing import START_TOLERANCE_S, start_time
 from tugswarm.fleet.plan import LaunchOptions, fleet_ports, plan
 from tugswarm.fleet.status import ISSUER, FleetMonitor
 from tugswarm.fleet.supervisor import Supervisor, busy_ports, wait_ports_free
@@ -141,7 +141,7 @@ class LiveLaunch:
         if self._start_at is None:
             self._start_at = start_time(now)
             self.say(f"fleet ready at t={now:.2f} s; START at t={self._start_at:.2f} s")
-        return now >= self._start_at - 1e-6  # the SITL stands at the instant (StartHold): its step time may round below
+        return now >= self._start_at - START_TOLERANCE_S  # the SITL stands at the instant (StartHold)
 
     def _poll_wait(self, now: float | None) -> float:
         """Wall seconds until the next loop: _POLL_S, or less to send START on time (X = 5: 0.25 sim s per poll)."""

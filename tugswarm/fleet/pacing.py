@@ -42,7 +42,7 @@ import math
 from dataclasses import dataclass
 
 __all__ = ["ProgressGate", "GateStats", "StartHold", "sync_time", "start_time", "SYNC_EPSILON_S", "SYNC_STRETCH",
-           "START_NOT_BEFORE_S", "START_GRID_S", "START_PHASE_S"]
+           "START_NOT_BEFORE_S", "START_GRID_S", "START_PHASE_S", "START_TOLERANCE_S"]
 
 START_NOT_BEFORE_S = 5.0
 """The launcher's START goes out at this sim time or later (`start_time`)."""
@@ -50,6 +50,8 @@ START_GRID_S = 1.0
 """... on this grid of sim time ..."""
 START_PHASE_S = 0.06
 """... this far past it: halfway between two 10 Hz telemetry instants (polled 10 ms past each 0.1 s)."""
+START_TOLERANCE_S = 1e-6
+"""A sim time this close below the START instant counts as at it (the SITL's step times are summed floats)."""
 
 
 def start_time(ready_t: float) -> float:
@@ -292,7 +294,7 @@ class StartHold:
             if not self._waiting or not all(self._waiting.values()):
                 return True
             self._instant = start_time(sim_t)
-        if sim_t < self._instant - 1e-6:
+        if sim_t < self._instant - START_TOLERANCE_S:
             return True
         if self._held_since is None:
             self._held_since = wall_t
