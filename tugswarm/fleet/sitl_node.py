@@ -165,19 +165,15 @@ def main(argv: list[str] | None = None) -> int:
     bus, wall0 = None, None
     try:
         from sitl.fleet_bus import FleetBus
+        from tugswarm.fleet.pacing import ProgressGate, StartHold
 
-        gate = None
+        gate = hold = None
         if args.max_lag > 0:
-            from tugswarm.fleet.pacing import ProgressGate
-
             gate = ProgressGate(max_lag_s=args.max_lag, drop_after_s=args.drop_after,
                                 sync_timeout_s=args.sync_timeout)
-        try:
-            hold = None
-            if gate is not None and args.sync_timeout > 0:
-                from tugswarm.fleet.pacing import StartHold
-
+            if args.sync_timeout > 0:
                 hold = StartHold([t.id for t in cfg.tugs])
+        try:
             bus = FleetBus(cfg, sim, truth_hz=TRUTH_PUBLISH_HZ, gate=gate, start_hold=hold)
         except Exception as err:  # zenoh.ZError: a port in use, or no router to connect to
             print(f"error: zenoh: {err}", file=sys.stderr)
