@@ -2,7 +2,7 @@
 
     OPENBLAS_NUM_THREADS=1 python bench/bench_daemon.py [--latency-s 60] [--laws paper,capture] [--neighbours 19]
         [--fleet-s 30] [--tugs 20] [--fleet-law capture] [--sitl-nice N] [--skip-latency] [--skip-fleet]
-        [--keep DIR] [--profile]
+        [--keep DIR] [--profile] [--smaps]
 
 1. **Position in -> setpoint out** (one daemon per law, ``--clock monotonic``): this process plays
    the autopilot over UDP (HEARTBEAT, GLOBAL_POSITION_INT / ATTITUDE at 10 Hz, GPS_RAW_INT at 5 Hz,
@@ -80,6 +80,30 @@ def memory_mb(pid: int) -> dict[str, float]:
             values[parts[0][:-1]] = int(parts[1]) / 1024
     return {"rss": values.get("Rss", 0.0), "pss": values.get("Pss", 0.0),
             "uss": values.get("Private_Clean", 0.0) + values.get("Private_Dirty", 0.0)}
+
+
+def mappings_mb(pid: int) -> dict[str, tuple[float, float, float]]:
+    """Resident memory by what is mapped (``/proc/PID/smaps``): name -> (RSS, PSS, anonymous) MB, summed over
+    the mappings of one file (libraries: every segment) or kind ([heap], [stack], anonymous)."""
+    out: dict[str, list[float]] = {}
+    name = "?"
+    for line in Path(f"/proc/{pid}/smaps").read_text().splitlines():
+        parts = line.split()
+        if parts and "-" in parts[0] and not parts[0].endswith(":"):
+            name = parts[5] if len(parts) > 5 else "[anonymous]"
+            name = name.rsplit("/", 1)[-1] if name.startswith("/") else name
+            out.setdefault(name, [0.0, 0.0, 0.0])
+        elif parts and parts[0] in ("Rss:", "Pss:", "Anonymous:"):
+            out[name][("Rss:", "Pss:", "Anonymous:").index(parts[0])] += int(parts[1]) / 1024
+    return {k: (v[0], v[1], v[2]) for k, v in out.items()}
+
+
+def print_mappings(label: str, maps: dict[str, tuple[float, float, float]], top: int = 25) -> None:
+    total = [sum(v[i] for v in maps.values()) for i in range(3)]
+    print(f"{label}: resident by mapping (smaps), RSS {total[0]:.1f} MB (anonymous {total[2]:.1f}), PSS {total[1]:.1f} MB")
+    print("| mapping | RSS MB | PSS MB | anonymous MB |\n| --- | --- | --- | --- |")
+    for name, (rss, pss, anon) in sorted(maps.items(), key=lambda kv: -kv[1][0])[:top]:
+        print(f"| {name} | {rss:.2f} | {pss:.2f} | {anon:.2f} |")
 
 
 def pct(a: np.ndarray, q: float) -> float:
@@ -238,7 +262,7 @@ def _niced(nice: int):
 
 
 def bench_latency(tmp: Path, seconds: float, law: str, nice: int = 0, neighbours: int = 0,
-                  profile: bool = False) -> dict[str, np.ndarray]:
+                  profile: bool = False, smaps: bool = False) -> dict[str, np.ndarray]:
     from tugswarm.codec import payloads
     from tugswarm.config import load_config
     from tugswarm.core.frames import enu_to_geodetic
@@ -307,6 +331,10 @@ def bench_latency(tmp: Path, seconds: float, law: str, nice: int = 0, neighbours
         results["daemon CPU %"] = np.array([100 * (cpu_seconds(daemon.pid) - cpu0) / (time.monotonic() - w0)])
         results["daemon setpoint rate Hz"] = np.array([len(ap.setpoints) / seconds])
         results["daemon mem"] = np.array(list(memory_mb(daemon.pid).values()))
+        if smaps:
+            print_mappings(f"daemon (law {law!r}, pid {daemon.pid}, {len(list(Path(f'/proc/{daemon.pid}/task').iterdir()))} "
+                           f"threads)", mappings_mb(daemon.pid))
+            (tmp / f"daemon-{law}.smaps").write_text(Path(f"/proc/{daemon.pid}/smaps").read_text())
     finally:
         daemon.send_signal(signal.SIGTERM)
         daemon.wait(20)
@@ -515,6 +543,7 @@ def main() -> int:
     ap.add_argument("--skip-fleet", action="store_true")
     ap.add_argument("--skip-latency", action="store_true")
     ap.add_argument("--profile", action="store_true", help="run the latency daemon under cProfile (DIR/daemon-LAW.prof)")
+    ap.add_argument("--smaps", action="store_true", help="print the latency daemon's resident memory by mapping (and keep its smaps: DIR/daemon-LAW.smaps)")
     ap.add_argument("--keep", metavar="DIR", default=None, help="work in DIR and keep the logs")
     ap.add_argument("--laws", default="paper,capture", help="control laws for the latency runs")
     ap.add_argument("--nice", type=int, default=0, help="niceness of the latency run's daemon and baseline (root: < 0)")
@@ -526,7 +555,7 @@ def main() -> int:
         tmp = Path(args.keep or d)
         tmp.mkdir(parents=True, exist_ok=True)
         for law in ([] if args.skip_latency else args.laws.split(",")):
-            r = bench_latency(tmp, args.latency_s, law, args.nice, args.neighbours, args.profile)
+            r = bench_latency(tmp, args.latency_s, law, args.nice, args.neighbours, args.profile, args.smaps)
             print(f"## MAVLink position in -> setpoint out, loopback, law {law!r} ({args.latency_s:g} s at 10 Hz, "
                   f"{args.neighbours} neighbours heard at 10 Hz, nice {args.nice}); load average {os.getloadavg()[0]:.1f}")
             print("| path | samples | p50 ms | p90 ms | p99 ms | max ms |\n| --- | --- | --- | --- | --- | --- |")

@@ -21,6 +21,7 @@ exit 3: a transport that cannot be opened; exit 1: the core raised (logged with 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 import traceback
@@ -28,20 +29,22 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import zenoh
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy loads OpenBLAS (as tugswarm.daemon)
 
-from tugswarm.codec import payloads
-from tugswarm.codec.mavlink import DROP_KEYS, MavlinkSession
-from tugswarm.config import ConfigError, FleetConfig, load_config
-from tugswarm.core.bridge import BRIDGE_ID, BridgeCore
-from tugswarm.core.commands import LogRecord
-from tugswarm.core.events import InputDropped, Tick
-from tugswarm.core.messages import BargePose, TugStatus
-from tugswarm.daemon import EXIT_CORE, EXIT_OK, EXIT_TRANSPORT, EXIT_USAGE
-from tugswarm.shell import CLOCKS, StopFlag, make_clock, open_bus, wait_sim_clock, wall_delay
-from tugswarm.transport.clock import Clock
-from tugswarm.transport.mavlink_link import MavlinkLink, parse_address
-from tugswarm.zenoh_plan import plan
+import zenoh  # noqa: E402
+
+from tugswarm.codec import payloads  # noqa: E402
+from tugswarm.codec.mavlink import DROP_KEYS, MavlinkSession  # noqa: E402
+from tugswarm.config import ConfigError, FleetConfig, load_config  # noqa: E402
+from tugswarm.core.bridge import BRIDGE_ID, BridgeCore  # noqa: E402
+from tugswarm.core.commands import LogRecord  # noqa: E402
+from tugswarm.core.events import InputDropped, Tick  # noqa: E402
+from tugswarm.core.messages import BargePose, TugStatus  # noqa: E402
+from tugswarm.daemon import EXIT_CORE, EXIT_OK, EXIT_TRANSPORT, EXIT_USAGE  # noqa: E402
+from tugswarm.shell import CLOCKS, StopFlag, make_clock, open_bus, wait_sim_clock, wall_delay  # noqa: E402
+from tugswarm.transport.clock import Clock  # noqa: E402
+from tugswarm.transport.mavlink_link import MavlinkLink, parse_address  # noqa: E402
+from tugswarm.zenoh_plan import plan  # noqa: E402
 
 __all__ = ["main", "BargeBridge", "barge_status_key", "BARGE_STREAMS"]
 

@@ -43,18 +43,23 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import zenoh
+# One BLAS thread, set before numpy (imported below by the config and later the core) loads OpenBLAS: the core's
+# matrices are at most 6x6, and on a 2-core machine running 20 daemons a BLAS thread pool per process only adds
+# threads and contention (docs/daemon.md, "Performance"). An explicit setting in the environment wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from tugswarm.codec import payloads
-from tugswarm.config import ConfigError, FleetConfig, config_to_table, load_config
-from tugswarm.core import vehicle as vh
-from tugswarm.core.modes import Phase
-from tugswarm.record.records import CoreOut, Inbound, LogOut, MavlinkIn, MavlinkOut, TickIn, ZenohIn, ZenohOut, describe
-from tugswarm.shell import CLOCKS, StopFlag, TickScheduler, make_clock, open_bus, wait_sim_clock, wall_delay
-from tugswarm.transport.clock import Clock
-from tugswarm.transport.mavlink_link import MavlinkLink, parse_address
-from tugswarm.transport.zenoh_bus import RadioModel, ZenohBus
-from tugswarm.zenoh_plan import plan_tug
+import zenoh  # noqa: E402
+
+from tugswarm.codec import payloads  # noqa: E402
+from tugswarm.config import ConfigError, FleetConfig, config_to_table, load_config  # noqa: E402
+from tugswarm.core import vehicle as vh  # noqa: E402
+from tugswarm.core.modes import Phase  # noqa: E402
+from tugswarm.record.records import CoreOut, Inbound, LogOut, MavlinkIn, MavlinkOut, TickIn, ZenohIn, ZenohOut, describe  # noqa: E402
+from tugswarm.shell import CLOCKS, StopFlag, TickScheduler, make_clock, open_bus, wait_sim_clock, wall_delay  # noqa: E402
+from tugswarm.transport.clock import Clock  # noqa: E402
+from tugswarm.transport.mavlink_link import MavlinkLink, parse_address  # noqa: E402
+from tugswarm.transport.zenoh_bus import RadioModel, ZenohBus  # noqa: E402
+from tugswarm.zenoh_plan import plan_tug  # noqa: E402
 
 __all__ = ["main", "TugDaemon", "TickScheduler", "EXIT_OK", "EXIT_CORE", "EXIT_USAGE", "EXIT_TRANSPORT"]
 

@@ -17,6 +17,7 @@ from tugswarm.core.kalman import (
     OWN_MODEL,
     Track,
     ekf_predict,
+    chi_square_quantile,
     ekf_update,
     gate_threshold,
     wrap_angle,
@@ -166,6 +167,24 @@ def test_a_single_jump_does_not_move_the_estimate() -> None:
 def test_gate_threshold_is_the_chi_square_quantile() -> None:
     assert gate_threshold(2, 0.99) == pytest.approx(9.2103, abs=1e-3)
     assert gate_threshold(1, 0.95) == pytest.approx(3.8415, abs=1e-3)
+
+
+@pytest.mark.parametrize("dof", range(1, 25))
+def test_chi_square_quantile_is_scipys_to_a_few_ulp(dof: int) -> None:
+    from scipy.special import chdtri, chdtrc  # the reference (the core itself does not import scipy.special)
+
+    for probability in (0.9, 0.95, 0.99, 0.999, 0.9999, 0.99999, 0.999999, 1 - 1e-9, 1 - 1e-12):
+        got, want = chi_square_quantile(dof, probability), float(chdtri(dof, 1.0 - probability))
+        assert abs(got - want) <= 5 * math.ulp(want), (dof, probability, got, want)
+    for probability in (0.01, 0.1, 0.3, 0.5, 0.7):  # below the gates' range: the survival function at x is 1 - p
+        got = chi_square_quantile(dof, probability)
+        assert float(chdtrc(dof, got)) == pytest.approx(1.0 - probability, rel=1e-12), (dof, probability)
+
+
+def test_chi_square_quantile_refuses_what_is_not_a_quantile() -> None:
+    for dof, probability in ((0, 0.9), (2.5, 0.9), (2, 0.0), (2, 1.0), (2, math.nan)):
+        with pytest.raises(ValueError):
+            chi_square_quantile(dof, probability)  # type: ignore[arg-type]
 
 
 # --- angles ---------------------------------------------------------------------------------------

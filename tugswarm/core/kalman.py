@@ -43,7 +43,10 @@ neighbour message at load 5). The state still lives in the track's filterpy EKF.
 
 State orders and the models themselves: `tugswarm.core.process_models` (re-exported here).
 
-Pure: numpy, scipy and filterpy only. Textbook letters are allowed here (as in estimator.py).
+The gate's chi-square quantile is `chi_square_quantile` (closed-form series, no scipy: importing
+``scipy.special`` for it cost a daemon 12 MB resident; within 5 ulp of ``scipy.special.chdtri``, tests).
+
+Pure: math, numpy and filterpy only. Textbook letters are allowed here (as in estimator.py).
 """
 
 from __future__ import annotations
@@ -54,7 +57,6 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
-from scipy.special import chdtri
 
 from tugswarm.core.filterpy_import import ExtendedKalmanFilter  # filterpy's, without scipy.stats (memory)
 from tugswarm.core.kalman_floats import cv_update, small_inverse
@@ -71,6 +73,7 @@ __all__ = [
     "ekf_predict",
     "ekf_update",
     "gate_threshold",
+    "chi_square_quantile",
     "small_inverse",
     "wrap_angle",
 ]
@@ -167,8 +170,75 @@ def gate_threshold(dof: int, probability: float) -> float:
     """Chi-square quantile for ``dof`` degrees of freedom (cached; deterministic)."""
     key = (dof, probability)
     if key not in _GATES:
-        _GATES[key] = float(chdtri(dof, 1.0 - probability))
+        _GATES[key] = chi_square_quantile(dof, probability)
     return _GATES[key]
+
+
+def chi_square_quantile(dof: int, probability: float) -> float:
+    """The ``x`` with ``P(X <= x) = probability`` for ``X`` chi-square with ``dof`` (an integer >= 1) degrees of freedom.
+
+    What ``scipy.special.chdtri(dof, 1 - probability)`` returns (within 5 ulp for probabilities 0.9 to
+    1 - 1e-12 and dof 1-24; tests/core/test_estimator.py), without importing scipy.special (12 MB of a
+    daemon's resident memory, for a handful of numbers computed once). The distribution function of an
+    integer dof has a closed form (`_chi2_log_sf`: a finite sum, with ``erfc`` for odd dof) and is
+    monotone, so the quantile is found by bisection to the last bit: deterministic, ~80 us, once per
+    (dof, probability) (`gate_threshold` caches it). Above the median the survival function is used
+    (the gates: its terms are all positive, no cancellation), below it the series of the lower
+    incomplete gamma function.
+    """
+    if not (isinstance(dof, int) and dof >= 1 and 0.0 < probability < 1.0):
+        raise ValueError(f"chi_square_quantile: need an integer dof >= 1 and 0 < probability < 1, got {dof!r}, {probability!r}")
+    upper = probability >= 0.5
+    log_target = math.log(1.0 - probability) if upper else math.log(probability)
+
+    def below_quantile(x: float) -> bool:
+        return _chi2_log_sf(dof, x) > log_target if upper else _chi2_log_cdf(dof, x) < log_target
+
+    lo, hi = 0.0, float(dof)
+    while below_quantile(hi):
+        lo, hi = hi, 2.0 * hi
+    while True:  # bisection until lo and hi are adjacent floats
+        mid = 0.5 * (lo + hi)
+        if mid <= lo or mid >= hi:
+            return hi
+        if below_quantile(mid):
+            lo = mid
+        else:
+            hi = mid
+
+
+def _chi2_log_sf(dof: int, x: float) -> float:
+    """``log P(X > x)``, chi-square with integer ``dof``: ``e^(-x/2) sum_i (x/2)^i / i!`` for even dof,
+    ``erfc(sqrt(x/2)) + e^(-x/2) sum_i (x/2)^(i-1/2) / Gamma(i+1/2)`` for odd."""
+    h = 0.5 * x
+    if dof % 2 == 0:
+        term = total = 1.0
+        for i in range(1, dof // 2):
+            term *= h / i
+            total += term
+        return math.log(total) - h
+    tail = math.erfc(math.sqrt(h))
+    if dof > 1:
+        term = total = math.sqrt(h) / math.gamma(1.5)
+        for i in range(2, (dof + 1) // 2):
+            term *= h / (i - 0.5)
+            total += term
+        tail += math.exp(-h) * total
+    return math.log(tail) if tail > 0.0 else -math.inf
+
+
+def _chi2_log_cdf(dof: int, x: float) -> float:
+    """``log P(X <= x)``: the lower incomplete gamma series ``(x/2)^a e^(-x/2) / Gamma(a+1) sum_n (x/2)^n / ((a+1)...(a+n))``, a = dof/2."""
+    a, h = 0.5 * dof, 0.5 * x
+    if h == 0.0:
+        return -math.inf
+    term = total = 1.0
+    n = 0
+    while term > 1e-17 * total:
+        n += 1
+        term *= h / (a + n)
+        total += term
+    return a * math.log(h) - h - math.lgamma(a + 1.0) + math.log(total)
 
 
 # ---------------------------------------------------------------------------------------------

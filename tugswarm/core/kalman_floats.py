@@ -29,7 +29,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg
 
 __all__ = ["small_inverse", "cv_update"]
 
@@ -94,7 +93,8 @@ def small_inverse(S: np.ndarray) -> np.ndarray:
     `numpy.linalg.inv` take 9 us for any size; at load 12-20 scipy's took 60-90 us (its Python-level
     checks suffer most from a thrashed cache). Agrees with scipy to round-off (tests). A non-finite or
     singular ``S`` goes to `scipy.linalg.inv` itself, so it raises exactly what filterpy's `update`
-    raised (ValueError, LinAlgError).
+    raised (ValueError, LinAlgError); scipy.linalg is imported then, not before (6 MB resident that a
+    daemon does not otherwise need: `tugswarm.core.filterpy_import`).
     """
     inverse = _CLOSED_FORM.get(S.shape[0])
     if inverse is not None:
@@ -103,6 +103,8 @@ def small_inverse(S: np.ndarray) -> np.ndarray:
             return np.array(out)
     elif np.isfinite(S).all():
         return np.linalg.inv(S)
+    import scipy.linalg  # here: only for a singular or non-finite S (see above)
+
     return scipy.linalg.inv(S)
 
 
