@@ -81,3 +81,20 @@ def test_origin_validation_names_the_field() -> None:
         GeoOrigin(91.0, 0.0)
     with pytest.raises(ValueError, match="lon_deg"):
         GeoOrigin(0.0, float("nan"))
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(
+    st.floats(-89.0, 89.0), st.floats(-179.0, 179.0), st.floats(-100.0, 100.0),
+    st.floats(-0.01, 0.01), st.floats(-0.01, 0.01), st.one_of(st.none(), st.floats(-50.0, 50.0)),
+)
+def test_geodetic_to_enu_gives_pymap3ds_floats_exactly(lat0: float, lon0: float, alt0: float, dlat: float,
+                                                        dlon: float, alt: float | None) -> None:
+    # The origin's ECEF is cached: the result must still be pymap3d.geodetic2enu's, bit for bit (replay).
+    import pymap3d
+
+    origin = GeoOrigin(lat0, lon0, alt0)
+    lat, lon = lat0 + dlat, max(-180.0, min(180.0, lon0 + dlon))
+    want = pymap3d.geodetic2enu(lat, lon, alt0 if alt is None else alt, lat0, lon0, alt0)
+    for _ in range(2):  # the first call fills the cache, the second uses it
+        assert geodetic_to_enu(lat, lon, origin, alt) == (float(want[0]), float(want[1]))

@@ -338,7 +338,7 @@ def compute(
     neighbours_m = np.asarray(neighbours_m, dtype=float)
     scalars = (*own.position_m.tolist(), own.yaw_rad, *barge.position_m.tolist(), barge.yaw_rad, barge.yaw_rate_radps,
                *barge.velocity_mps.tolist())
-    if not (all(math.isfinite(x) for x in scalars) and np.isfinite(neighbours_m).all()):
+    if not (all(map(math.isfinite, scalars)) and np.isfinite(neighbours_m).all()):
         zero = np.zeros(2)
         return ControlOutput(velocity_mps=zero, speed_mps=0.0, yaw_rad=0.0, field_velocity_mps=zero, phi=math.nan,
                              body_position_m=zero, clearance_m=math.nan, neighbours_used=len(neighbours_m), valid=False)
@@ -350,7 +350,7 @@ def compute(
         yaw = limit_turn_near_hull(yaw, own.yaw_rad, clearance, params)
     cmd = np.array([speed * math.cos(yaw), speed * math.sin(yaw)])
     numbers = (speed, yaw, phi, clearance, float(cmd[0]), float(cmd[1]), float(v[0]), float(v[1]))
-    valid = all(math.isfinite(x) for x in numbers) and speed <= params.vmax_mps * (1 + 1e-9)
+    valid = all(map(math.isfinite, numbers)) and speed <= params.vmax_mps * (1 + 1e-9)
     return ControlOutput(
         velocity_mps=cmd,
         speed_mps=speed,

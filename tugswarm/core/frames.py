@@ -60,11 +60,22 @@ class GeoOrigin:
             raise ValueError(f"alt_m: must be finite, got {self.alt_m!r}")
 
 
+_ORIGIN_ECEF: dict[GeoOrigin, tuple[float, float, float]] = {}
+
+
 def geodetic_to_enu(lat_deg: float, lon_deg: float, origin: GeoOrigin, alt_m: float | None = None) -> tuple[float, float]:
-    """Latitude/longitude to world (x east, y north) [m]. Altitude defaults to the origin's (boats float)."""
-    east, north, _up = pymap3d.geodetic2enu(
-        lat_deg, lon_deg, origin.alt_m if alt_m is None else alt_m, origin.lat_deg, origin.lon_deg, origin.alt_m
-    )
+    """Latitude/longitude to world (x east, y north) [m]. Altitude defaults to the origin's (boats float).
+
+    ``pymap3d.geodetic2enu``, step by step with pymap3d's own functions: both points to ECEF, the
+    difference rotated into the origin's ENU (``uvw2enu``); the origin's ECEF is computed once per
+    origin (every own position came here: one `geodetic2ecef` less each). The same operations in the
+    same order: the same floats (tests/core/test_frames.py).
+    """
+    o = _ORIGIN_ECEF.get(origin)
+    if o is None:
+        o = _ORIGIN_ECEF[origin] = pymap3d.geodetic2ecef(origin.lat_deg, origin.lon_deg, origin.alt_m)
+    x, y, z = pymap3d.geodetic2ecef(lat_deg, lon_deg, origin.alt_m if alt_m is None else alt_m)
+    east, north, _up = pymap3d.uvw2enu(x - o[0], y - o[1], z - o[2], origin.lat_deg, origin.lon_deg)
     return float(east), float(north)
 
 

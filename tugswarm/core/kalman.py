@@ -246,6 +246,12 @@ def _chi2_log_cdf(dof: int, x: float) -> float:
 # ---------------------------------------------------------------------------------------------
 
 
+def _all_finite(x: list[float], P: list[list[float]]) -> bool:
+    """`Track.finite` on a state and covariance as Python lists (one sum first, as there; exact if it overflowed)."""
+    return math.isfinite(sum(x) + sum(map(sum, P))) or (
+        all(map(math.isfinite, x)) and all(all(map(math.isfinite, row)) for row in P))
+
+
 class Verdict(Enum):
     """What happened to a measurement offered to a track."""
 
@@ -435,11 +441,11 @@ class Track:
             raise ValueError(f"update_full_cv: needs a {CV_MODEL.name!r} track, got {self.model.name!r}")
         if t < self.t:
             return Verdict.OUT_OF_ORDER
-        if reinit is None or self.finite:  # else corrupted: update restarts it
-            ekf = self.ekf
+        ekf = self.ekf
+        x0, P0 = ekf.x.tolist(), ekf.P.tolist()
+        if reinit is None or _all_finite(x0, P0):  # (= self.finite, on the lists) else corrupted: update restarts it
             gate = gate_threshold(4, self.params.gate_probability)
-            out = cv_update(ekf.x.tolist(), ekf.P.tolist(), t - self.t, self.params.neighbour_accel_psd, z,
-                            r_pos, r_vel, gate)
+            out = cv_update(x0, P0, t - self.t, self.params.neighbour_accel_psd, z, r_pos, r_vel, gate)
             if out is not None:
                 self.last_d2, x, P = out
                 if x is None:

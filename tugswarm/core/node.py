@@ -220,7 +220,7 @@ class TugCore:
 
     def _barge_pose(self, t: float, msg: BargePose) -> None:
         if self._absurd(msg.x_m, msg.y_m, msg.vx_mps, msg.vy_mps) or not all(
-            math.isfinite(v) for v in (msg.t, msg.yaw_rad, msg.yaw_rate_radps, msg.var_yaw_rad2, msg.cov_xx_m2, msg.cov_xy_m2, msg.cov_yy_m2)
+            map(math.isfinite, (msg.t, msg.yaw_rad, msg.yaw_rate_radps, msg.var_yaw_rad2, msg.cov_xx_m2, msg.cov_xy_m2, msg.cov_yy_m2))
         ):
             self.counters.add("rejected", "barge:absurd")
             return
@@ -407,7 +407,7 @@ class TugCore:
         if due and own is not None and own.heading_known:
             (x, y), (vx, vy) = own.position_m.tolist(), own.velocity_mps.tolist()  # Python floats, as the wire wants
             (cxx, cxy), (_, cyy) = own.position_cov_m2.tolist()
-            if all(math.isfinite(v) for v in (x, y, vx, vy, cxx, cxy, cyy, own.yaw_rad)):
+            if all(map(math.isfinite, (x, y, vx, vy, cxx, cxy, cyy, own.yaw_rad))):
                 self._seq["state"] = (self._seq["state"] + 1) % 2**32
                 out.append(Publish(kind=PublishKind.STATE, message=TugState(
                     tug_id=self.tug_id, seq=self._seq["state"], t=t, x_m=x, y_m=y, vx_mps=vx, vy_mps=vy,
