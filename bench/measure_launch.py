@@ -63,7 +63,7 @@ def pacing_line(d: dict) -> str:
     parts = [f"    speed {pc.get('sim_per_wall', 0):.2f}x, syncs {pc.get('syncs', 0)} (exact {pc.get('syncs_exact', 0)}, "
              f"timeouts {pc.get('sync_timeouts', 0)}, {pc.get('sync_wall_s', 0):.1f} s), lag waits {pc.get('stalls', 0)}"]
     for tug, r in pc.get("loop_delay", {}).items():
-        st, ar, ap = r["stamp_ms"], r["arrival_ms"], r["applied_ms"]
+        st, ar = r["stamp_ms"], r["arrival_ms"]
         hist = " ".join(f"{k}:{v}" for k, v in r["applied_hist_ms"].items())
         parts.append(f"    {tug}: {r['setpoints']} setpoints; tick stamp median {st['median']:+.1f} [{st['min']:+.1f}, "
                      f"{st['max']:+.1f}] ms, arrival median {ar['median']:.1f} p90 {ar['p90']:.1f} max {ar['max']:.1f} ms, "

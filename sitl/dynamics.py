@@ -89,7 +89,7 @@ _OTTER_L = 2.0
 def _otter_scaled(length_m: float, surge_quadratic_share: float, thrust_scale: float) -> dict[str, float]:
     """The Otter USV's 3-DOF data Froude-scaled to ``length_m`` (see the module docstring for sources)."""
     lam = length_m / _OTTER_L
-    l3, l4, l5, ts = lam**3, lam**4, lam**5, math.sqrt(lam)
+    l3, l5, ts = lam**3, lam**5, math.sqrt(lam)
     m_hull, m_pay = 55.0, 25.0
     m = m_hull + m_pay
     x_g = (m_hull * 0.2 + m_pay * 0.05) / m  # combined CG ahead of the CO: 0.153 m
@@ -98,7 +98,6 @@ def _otter_scaled(length_m: float, surge_quadratic_share: float, thrust_scale: f
     u_max = 6 * 0.5144  # 6 kn
     t_fwd, t_rev = 119.7, 66.7  # N per propeller at n_max / n_min (PVS k_pos, k_neg)
     draft = 0.195  # m with the 25 kg payload
-    m11 = (m + a11) * l3
     m22 = (m + a22) * l3
     m33 = (iz_cg + m * x_g**2 + a33) * l5
     t_sway = t_yaw = 1.0 * ts

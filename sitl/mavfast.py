@@ -121,8 +121,10 @@ class FastEncoder:
             cls = _CLASS_BY_ENCODER.get(name)
             spec = _spec(cls) if cls is not None else None
             if spec is not None:
-                def fn(*args: Any, _spec: _Spec = spec) -> Frame:
+                def fast(*args: Any, _spec: _Spec = spec) -> Frame:
                     return Frame(_spec, args)
+
+                fn = fast
         self.__dict__[name] = fn
         return fn
 

@@ -11,6 +11,8 @@ import sys
 
 
 def main() -> None:
+    if len(sys.argv) != 7:
+        sys.exit(__doc__)
     name, n, ring, length, width, workspace = sys.argv[1], int(sys.argv[2]), *map(float, sys.argv[3:7])
     hl, hw = length / 2, width / 2
     print(f"# {n} tugs (0.5 m, disc radius 0.25 m) start on a {ring} m ring around a {length} m x {width} m barge.")
@@ -19,7 +21,7 @@ def main() -> None:
     print(f'[fleet]\nname = "{name}"\nseed = 1\n')
     print("[origin]\nlat_deg = 38.98290\nlon_deg = -76.48410\nalt_m = 0.0\n")
     print(f"[barge]\nvertices_m = [[{hl}, {-hw}], [{hl}, {hw}], [{-hl}, {hw}], [{-hl}, {-hw}]]")
-    print(f"start_xy_m = [0.0, 0.0]\nstart_yaw_deg = 0.0\nsysid = 250\n")
+    print("start_xy_m = [0.0, 0.0]\nstart_yaw_deg = 0.0\nsysid = 250\n")
     nu = math.ceil(4 * workspace / (3 * 0.05**2) / 100) * 100 + 100
     print(f"[field]\nds = 1.5\ndmin = 0.2\nnu = {nu:.1f}  # eq. (15) bound for a 0.05 m tolerance is {4 * workspace / (3 * 0.05**2):.0f}")
     print(f"kappa = 2.0\nk = 0.15\nworkspace_radius = {workspace}\nrobot_radius = 0.25\n")
