@@ -92,7 +92,6 @@ def test_the_operator_names_bridge_phases_as_the_bridge_does() -> None:
 def test_in_the_pair_the_bridge_estimate_is_as_good_as_the_truth_for_docking() -> None:
     """In memory (no sockets): the SITL's barge tracker -> MavlinkSession -> BridgeCore -> every tug core,
     instead of the world's truth that tests/helpers.py SitlPair hands the cores. Two tugs dock head on."""
-    pytest.importorskip("sitl.sim")
     from tests.helpers import SitlPair, make_config
     from tugswarm.barge_bridge import BARGE_STREAMS
     from tugswarm.codec.mavlink import MavlinkSession

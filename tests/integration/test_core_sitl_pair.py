@@ -14,15 +14,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 
 from tugswarm.core import vehicle as vh
 from tugswarm.core.commands import LogRecord
 from tugswarm.core.messages import Health
 from tugswarm.core.modes import Phase
 from tests.helpers import SitlPair, make_config
-
-pytest.importorskip("sitl.sim")
 
 GUIDED, HOLD, MANUAL = int(vh.RoverMode.GUIDED), int(vh.RoverMode.HOLD), int(vh.RoverMode.MANUAL)
 
