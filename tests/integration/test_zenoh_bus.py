@@ -251,13 +251,18 @@ def test_router_star_with_three_clients(buses, children, zenoh_endpoint) -> None
         bus.subscribe(payloads.tug_key_pattern(FLEET))
         bus.declare_publisher(payloads.tug_state_key(FLEET, f"c{i}"), "tug-state")
         assert bus.session.info.routers_zid() and not bus.session.info.peers_zid()
-    time.sleep(0.3)  # subscriptions propagate through the router
-    for i, bus in enumerate(clients):
-        bus.put(payloads.tug_state_key(FLEET, f"c{i}"), _state(f"c{i}"))
-    for i, bus in enumerate(clients):
-        got = _poll_until(bus, lambda g: len(g) >= 2)
-        assert sorted(payloads.decode("tug-state", s.payload).tug_id for s in got) == sorted(
-            f"c{j}" for j in range(3) if j != i)
+    # Subscriptions reach the others through the router after an unknown delay: put again until every
+    # client has heard both others (a fixed sleep before one put was a timing assumption).
+    heard: list[set[str]] = [set() for _ in clients]
+    deadline = time.monotonic() + 10.0
+    while any(len(h) < 2 for h in heard) and time.monotonic() < deadline:
+        for i, bus in enumerate(clients):
+            bus.put(payloads.tug_state_key(FLEET, f"c{i}"), _state(f"c{i}"))
+        time.sleep(0.05)
+        for i, bus in enumerate(clients):
+            heard[i] |= {payloads.decode("tug-state", s.payload).tug_id for s in bus.poll()}
+    for i, h in enumerate(heard):  # each hears exactly the other two (never itself) through the router
+        assert h == {f"c{j}" for j in range(3) if j != i}, heard
     router.send_signal(signal.SIGTERM)
     assert router.wait(timeout=5) == 0
 
