@@ -23,10 +23,12 @@ IMPURE = {
 PURE_RULES: list[tuple[str, set[str]]] = [
     ("tugswarm/core", IMPURE | {"pymavlink", "tugswarm.transport", "tugswarm.codec", "tugswarm.fleet.supervisor"}),
     ("tugswarm/codec", IMPURE | {"tugswarm.transport"}),
-    ("sitl/dynamics.py", IMPURE),
-    ("sitl/world.py", IMPURE),
-    ("sitl/autopilot.py", IMPURE),
-    ("sitl/vehicle.py", IMPURE),
+    # the simulator's pure modules (docs/sitl.md's module table, and what world.py is made of)
+    *((f"sitl/{name}.py", IMPURE) for name in (
+        "dynamics", "world", "barge", "contact", "environment", "sensors", "tug_rk4",
+        "autopilot", "autopilot_nav", "autopilot_guided", "rover_control", "params", "ahrs",
+        "telemetry", "streams", "vehicle", "vehicle_commands",
+    )),
     ("tugswarm/fleet/plan.py", IMPURE),
 ]
 
@@ -51,9 +53,11 @@ def _imports(path: Path) -> list[str]:
 
 def _files(target: str) -> list[Path]:
     path = ROOT / target
+    # a renamed or moved module must fail its rule, not pass it by checking nothing
+    assert path.exists(), f"{target}: no such module or package (update PURE_RULES)"
     if path.is_dir():
         return sorted(path.rglob("*.py"))
-    return [path] if path.exists() else []
+    return [path]
 
 
 def _violations(files: list[Path], forbidden: set[str]) -> list[str]:
