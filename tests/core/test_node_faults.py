@@ -283,6 +283,7 @@ def test_a_human_mode_change_overrides_for_good(what: str) -> None:
     loop.command(FleetCommandKind.RESUME, 2)
     loop.command(FleetCommandKind.ABORT, 3)
     loop.command(FleetCommandKind.START, 4)
+    loop.command(FleetCommandKind.HOLD, 5)  # what the launcher sends every tug on its way out
     loop.vehicle.mode = vh.RoverMode.GUIDED
     out = loop.run(5.0)
     assert len(loop.vehicle.received) == n and _vehicle_commands(out) == []
