@@ -49,7 +49,7 @@ _ONE_DEG = math.pi / 180.0
 _TWO_PI = 2.0 * math.pi
 
 # This loop runs 50 times a second per tug, so the hot methods below inline their small helpers
-# (constrain, _alpha, forward_speed, speed_control_active) with the same arithmetic: a Python call costs
+# (constrain, _alpha, forward_speed, and AR_AttitudeControl's speed_control_active) with the same arithmetic: a Python call costs
 # more than the expression it wraps.
 
 
@@ -113,9 +113,6 @@ class Pid:
         else:
             self.integrator = 0.0
         return self.error * kp + self.integrator + self.derivative * kd
-
-    def ff(self, kff: float) -> float:
-        return self.target * kff
 
 
 class MotorLimits(NamedTuple):
@@ -206,13 +203,10 @@ class AttitudeControl:
         out = self.steer_pid.update_all(
             self.desired_turn_rate, yaw_rate, dt, limits.steer_left or limits.steer_right, p.str_rat_p,
             p.str_rat_i, p.str_rat_d, p.str_rat_imax, p.str_rat_fltt_hz, p.str_rat_flte_hz, p.str_rat_fltd_hz)
-        return out + self.steer_pid.target * p.str_rat_ff  # + ff(STR_RAT_FF)
-
-    def speed_control_active(self, t: float) -> bool:
-        return self._speed_last_t is not None and t - self._speed_last_t <= _TIMEOUT_S
+        return out + self.steer_pid.target * p.str_rat_ff  # + AC_PID::get_ff() with STR_RAT_FF
 
     def desired_speed_accel_limited(self, p: AutopilotParams, t: float, desired_speed: float, dt: float) -> float:
-        last = self._speed_last_t  # speed_control_active(t), inlined
+        last = self._speed_last_t  # AR_AttitudeControl::speed_control_active(t), inlined
         if last is None or t - last > _TIMEOUT_S or p.accel_max_mps2 <= 0.0:
             return desired_speed
         dt = 0.0 if dt < 0.0 else 1.0 if dt > 1.0 else dt
@@ -277,12 +271,6 @@ class AttitudeControl:
         if p.accel_max_mps2 <= 0.0 or speed == 0.0:
             return 0.0
         return 0.5 * speed * speed / p.accel_max_mps2
-
-    def relax(self) -> None:
-        """Forget controller history (what a long gap between calls does in ArduPilot)."""
-        self._steer_turn_last_t = None
-        self._speed_last_t = None
-        self._stop_last_t = None
 
 
 class Motors:

@@ -67,10 +67,6 @@ class Counters:
         """The count of one detailed key, e.g. ``"rejected.own:gated"``."""
         return self._keys.get(key, 0)
 
-    def by_key(self) -> dict[str, int]:
-        """Every detailed count, sorted by key."""
-        return dict(sorted(self._keys.items()))
-
 
 def assess(core: TugCore, t: float, own: OwnEstimate | None, link_ok: bool) -> list[Condition]:
     """The conditions that hold at ``t``, in the order of the module doc."""
