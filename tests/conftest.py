@@ -35,20 +35,3 @@ def free_udp_port() -> Callable[[], int]:
 def zenoh_endpoint(free_tcp_port: Callable[[], int]) -> Callable[[], str]:
     """A function returning a fresh ``tcp/127.0.0.1:<free port>`` zenoh endpoint per call."""
     return lambda: f"tcp/127.0.0.1:{free_tcp_port()}"
-
-
-@pytest.fixture
-def zenoh_config(zenoh_endpoint: Callable[[], str]) -> Callable[..., object]:
-    """``zenoh_config(mode="peer", listen=(), connect=(), lease_ms=1000)`` -> a hermetic ``zenoh.Config``.
-
-    With neither ``listen`` nor ``connect`` it listens on a fresh free port. Close every session you
-    open with it (``with zenoh.open(cfg) as s:``): an unclosed session can hang pytest at exit.
-    """
-    from tugswarm.transport.zenoh_bus import make_zenoh_config
-
-    def make(mode: str = "peer", listen=(), connect=(), lease_ms: int = 1000) -> object:
-        if not listen and not connect:
-            listen = [zenoh_endpoint()]
-        return make_zenoh_config(mode, listen, connect, lease_ms)
-
-    return make
