@@ -20,7 +20,11 @@ Exit paths (for a supervisor, ``tugswarm launch``):
   is not in GUIDED. The HOLD frames go to the ``.tlog`` and the mission log's ``shell/mavlink/tx``
   channel (`MissionRecorder.shell_tx`: logged, not compared by replay).
 - An exception from the core: logged with the input that caused it (stderr and the mission log),
-  no more setpoints (the autopilot's 3 s guided timeout stops the boat), exit **1**: restart me.
+  no more setpoints, exit **1**: restart me. If the last heartbeat shows the vehicle in GUIDED and this
+  daemon commanded it, HOLD is sent blind (three times; the broken core is not asked to read the reply);
+  otherwise the vehicle is left alone (the autopilot's 3 s guided timeout stops a GUIDED boat anyway).
+- While HOLD is being resent on SIGINT / SIGTERM, a heartbeat showing any other mode than HOLD or the
+  mode at shutdown (a human switched it) stops the resending: the daemon never fights the operator.
 - A bad config or address: the message names the file and the key, exit **2** before any socket.
 - A transport that cannot be opened (zenoh, the link, no sim clock): exit **3**.
 
@@ -209,9 +213,32 @@ class TugDaemon:
         except Exception as exc:  # a bug in the core or a codec (house rule 8): stop commanding
             what = describe(self._last) if self._last is not None else "(no input)"
             _say(self.who, f"core raised {type(exc).__name__}: {exc}\n  on input: {what}\n{traceback.format_exc()}"
-                           "  no more setpoints: the autopilot's 3 s guided timeout stops the boat")
+                           f"  no more setpoints: {self._hold_after_core_error(codecs, clock)}")
             return EXIT_CORE
         return EXIT_OK
+
+    def _hold_after_core_error(self, codecs: Any, clock: Clock) -> str:
+        """HOLD, sent blind, when the core is broken but the vehicle is still ours in GUIDED; what was done.
+
+        The core cannot be asked anything (its phase may be what broke), so the shell decides from the last
+        heartbeat it decoded: a vehicle in GUIDED that this daemon commanded is ours to stop; any other mode
+        is a human's (or was never ours) and is left alone. Nothing is read back: reading goes through the
+        core. HOLD is safer than waiting for the 3 s guided timeout, which lets the boat coast meanwhile.
+        """
+        hb = codecs.mavlink.last_heartbeat
+        if not self._commanded or hb is None or hb.mode != vh.RoverMode.GUIDED:
+            mode = "no heartbeat" if hb is None else hb.mode_name
+            return f"not commanding HOLD ({mode}, commanded by us: {self._commanded}); the autopilot's guided timeout applies"
+        from tugswarm.codec.mavlink import MavlinkSession
+
+        session = MavlinkSession(vehicle_sysid=self.tug.sysid, link_timeout_s=self.config.timeouts.link_s)
+        hold = vh.SetMode(mode=int(vh.RoverMode.HOLD))
+        try:
+            for _ in range(3):  # UDP may lose one; the autopilot takes a repeated SetMode as a no-op
+                self._send_logged(clock.now(), session.encode(hold))
+        except OSError as err:
+            return f"HOLD could not be sent ({err}); the autopilot's guided timeout applies"
+        return "commanded HOLD (sent 3 times, not confirmed: the core is not trusted to read the reply)"
 
     def _inbound(self, clock: Clock, sched: TickScheduler) -> Iterator[Inbound]:
         assert self.bus is not None and self.link is not None
@@ -292,7 +319,7 @@ class TugDaemon:
         t = clock.now()
         frames = []
         own = core.own.estimate(t)
-        if core.phase is Phase.APPROACH and own is not None:
+        if core.phase is Phase.APPROACH and own is not None and math.isfinite(own.yaw_rad):
             from tugswarm.core.frames import yaw_to_compass
 
             frames.append(session.encode(vh.VelocitySetpoint(vel_east_mps=0.0, vel_north_mps=0.0,
@@ -300,7 +327,8 @@ class TugDaemon:
         hold = vh.SetMode(mode=int(vh.RoverMode.HOLD))
         deadline, resend = time.monotonic() + _HOLD_CONFIRM_S, -math.inf
         confirmed = False  # by a heartbeat received after our first HOLD (it may already be in HOLD: say so again)
-        while not confirmed and time.monotonic() < deadline and not self.stop.forced:
+        taken_by: str | None = None  # a mode neither ours nor HOLD, seen while resending: a human's, left alone
+        while not confirmed and taken_by is None and time.monotonic() < deadline and not self.stop.forced:
             if time.monotonic() >= resend:
                 frames.append(session.encode(hold))
                 for frame in frames:
@@ -309,6 +337,11 @@ class TugDaemon:
             self._drain_link(core, codecs, 0.05)
             last = codecs.mavlink.last_heartbeat
             confirmed = last is not None and last.t > t and last.mode == vh.RoverMode.HOLD
+            if last is not None and last.t > t and last.mode not in (vh.RoverMode.HOLD, hb.mode):
+                taken_by = last.mode_name
+        if taken_by is not None:
+            _say(self.who, f"{name}: commanded HOLD, then the mode changed to {taken_by}: a human's; stopped resending")
+            return
         verdict = "the autopilot reports HOLD" if confirmed else "HOLD not confirmed by a heartbeat"
         _say(self.who, f"{name}: commanded HOLD (phase {core.phase.name.lower()}): {verdict}")
 

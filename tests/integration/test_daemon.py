@@ -263,7 +263,7 @@ def test_a_core_exception_stops_setpoints_and_exits_1_with_the_input_logged(tmp_
         assert p.wait(60) == 1
         err = p.stderr()
         assert "core raised ZeroDivisionError: planted" in err and "on input: tick t=" in err
-        assert "no more setpoints" in err
+        assert "no more setpoints: not commanding HOLD" in err  # never commanded: not ours to stop
     finally:
         f.close()
     from tugswarm.record import CoreError, MissionLogReader
@@ -271,6 +271,63 @@ def test_a_core_exception_stops_setpoints_and_exits_1_with_the_input_logged(tmp_
     records = list(MissionLogReader(f.run_dir / "tugs" / "tug1" / "mission.mcap").records())
     assert any(isinstance(r, CoreError) and "planted" in r.error for r in records)
 
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(not hasattr(os, "getpgid"), reason="POSIX")
+def test_a_core_exception_while_approaching_commands_hold_and_exits_1(tmp_path) -> None:
+    # The vehicle is GUIDED and ours when the core breaks: the shell stops it (HOLD) instead of letting it
+    # coast to the guided timeout. The core raises on its first tick in the approach, after the real core
+    # has commanded GUIDED and armed (the same TugDaemon, pump and recorder as the daemon's).
+    f = Fleet(write_config(tmp_path, tugs=[("tug1", 1, 4.5, 4.5, 45.0)]), tmp_path)
+    code = (
+        "import sys\n"
+        "from pathlib import Path\n"
+        "from tugswarm import daemon, loop\n"
+        "from tugswarm.config import load_config\n"
+        "real = loop.build\n"
+        "def build(cfg, tug_id):\n"
+        "    core, codecs = real(cfg, tug_id)\n"
+        "    handle = core.handle\n"
+        "    ticks = [0]\n"
+        "    def broken(event):\n"
+        "        out = handle(event)\n"
+        "        if type(event).__name__ == 'Tick' and core.phase.name == 'APPROACH':\n"
+        "            ticks[0] += 1\n"
+        "            if ticks[0] > 20:\n"
+        "                raise ZeroDivisionError('planted in the approach')\n"
+        "        return out\n"
+        "    core.handle = broken\n"
+        "    return core, codecs\n"
+        "loop.build = build\n"
+        f"sys.exit(daemon.TugDaemon(load_config({str(f.config)!r}), 'tug1', log_dir=Path({str(f.run_dir)!r}),"
+        " clock='sim').run())\n"
+    )
+    gcs = None
+    try:
+        f.sitl(1.0)
+        f.bridge()
+        p = f.spawn("crash", "-c", code)
+        p.wait_for(r"^READY tug tug1", 60)
+        from tugswarm.config import load_config
+
+        obs = Observer(f.config)
+        try:
+            obs.wait(lambda v: obs.phase("tug1") == "WAITING" and v.status["tug1"].reason == "waiting for the start command",
+                     60, "tug1 waiting for the start command")
+        finally:
+            obs.close()
+        assert f.fleet_cmd("start").returncode == 0
+        assert p.wait(60) == 1
+        err = p.stderr()
+        assert "core raised ZeroDivisionError: planted in the approach" in err
+        assert "no more setpoints: commanded HOLD" in err
+        gcs = _gcs(load_config(f.config).sitl.port(0))
+        assert _vehicle_mode(gcs, 1)[0] == 4  # HOLD
+    finally:
+        if gcs is not None:
+            gcs.close()
+        f.close()
 
 
 # ------------------------------------------------------------------------- SendFirst (the daemon's sink)
