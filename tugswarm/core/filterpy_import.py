@@ -35,7 +35,7 @@ __all__ = ["ExtendedKalmanFilter"]
 
 _FILTERPY_DEFERRED = ("filterpy.stats", "filterpy.discrete_bayes")
 _LINALG = "scipy.linalg"
-# What filterpy's modules take from scipy.linalg at import (`from scipy.linalg import ...`, filterpy 1.4.5):
+# What filterpy's modules take from scipy.linalg at import (`from scipy.linalg import ...`, filterpy 2.0.0):
 # common/discretization (expm, block_diag), common/kinematic (block_diag), kalman/sigma_points, UKF (cholesky),
 # kalman/square_root (cholesky, qr, pinv), CubatureKalmanFilter (inv, cholesky), fixed_lag_smoother (inv).
 _LINALG_FUNCTIONS = ("inv", "cholesky", "qr", "pinv", "expm", "block_diag")
