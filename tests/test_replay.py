@@ -246,3 +246,25 @@ def test_the_tlog_holds_every_mavlink_frame_both_ways(run_dir: Path) -> None:
         assert frames == expected
         assert all(f[0] == 0xFD for f in frames)  # MAVLink 2; byte 6 is the source component
         assert any(f[6] == 191 for f in frames) and any(f[6] == 1 for f in frames)  # daemon and autopilot
+
+
+def test_the_logged_law_options_rebuild_the_same_law(tmp_path: Path) -> None:
+    """A mission flown with ``[controller.law_options]`` replays identically from its own header, and the
+    options really reached the law: the same log replayed without them diverges."""
+    from tugswarm.config import apply_overrides
+    from tugswarm.fleet.lockstep import Lockstep, LockstepOptions
+
+    cfg = apply_overrides(demo_config(), ["controller.law='capture'", "controller.law_options.lane_factor=1.6",
+                                          "controller.law_options.corner_steer=false"])
+    (tmp_path / "r").mkdir()
+    Lockstep(cfg, tmp_path / "r", LockstepOptions(timeout_s=5.0, hold_s=0.2)).run()
+    src = tmp_path / "r" / "tugs" / "tug1" / "mission.mcap"
+    header, _ = read_mission_log(src)
+    assert header.config["controller"]["law_options"] == {"lane_factor": 1.6, "corner_steer": False}
+    result = replay_log(src)
+    assert result.identical and result.outputs_compared > 50, result.verdict()
+    config = json.loads(json.dumps(header.config))
+    config["controller"]["law_options"] = {"corner_steer": False}  # lane_factor back to the law's default
+    _rewrite(src, tmp_path / "m.mcap", lambda r: r, header=replace(header, config=config))
+    diverged = replay_log(tmp_path / "m.mcap")
+    assert diverged.divergence is not None and "VelocitySetpoint" in diverged.divergence.logged.canonical

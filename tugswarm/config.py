@@ -96,6 +96,10 @@ class ControllerSection:
     """Wanted spacing tolerance below dmin; a nu below eq. (15)'s bound for it gets a warning [m]."""
     heading_hold_speed_mps: float = 0.03
     """Below this commanded speed the tug keeps its current heading instead of steering to the velocity."""
+    law_options: dict[str, bool | int | float | str] = field(default_factory=dict)
+    """``[controller.law_options]``: keyword options of ``law`` (``make_law(law, **law_options)``), e.g.
+    ``corner_steer = false`` for ``capture``; checked against the law's own parameters and their types at
+    load (:func:`tugswarm.core.laws.law_options`). Empty = the law's defaults."""
 
     def __post_init__(self) -> None:
         for name in ("vmax_mps", "capture_tolerance_m", "spacing_tolerance_m", "heading_hold_speed_mps"):
@@ -371,6 +375,32 @@ def _check_fleet(cfg: FleetConfig, file: str) -> None:
         raise ConfigError(file, "controller.law", f"unknown law {cfg.controller.law!r} (known: {', '.join(sorted(LAWS))})")
 
 
+def _check_law_options(controller: ControllerSection, file: str) -> dict[str, Any]:
+    """``controller.law_options`` converted to the law's parameter types; the law is built once to check them.
+
+    Raises:
+        ConfigError: an option the law does not have, a value of the wrong type, or one the law rejects,
+            naming ``controller.law_options.<option>``.
+    """
+    from tugswarm.configschema import convert
+    from tugswarm.core.laws import law_options, make_law
+
+    path = "controller.law_options"
+    known = law_options(controller.law)
+    for key in controller.law_options:
+        if key not in known:
+            raise ConfigError(file, f"{path}.{key}", f"law {controller.law!r} has no such option (known: {', '.join(sorted(known)) or 'none'})")
+    options = {k: convert(v, known[k], f"{path}.{k}", file) for k, v in controller.law_options.items()}
+    try:
+        make_law(controller.law, **options)
+    except (TypeError, ValueError) as err:
+        key, sep, reason = str(err).partition(": ")
+        if sep and key in options:
+            raise ConfigError(file, f"{path}.{key}", reason) from None
+        raise ConfigError(file, path, str(err)) from None
+    return options
+
+
 def _layer_tugs(raw: dict[str, Any], file: str) -> dict[str, Any]:
     defaults = raw.pop("tug_defaults", {})
     if not isinstance(defaults, dict):
@@ -401,6 +431,7 @@ def parse_config(raw: dict[str, Any], file: str = "<config>") -> FleetConfig:
     cfg = build_section(FleetConfig, raw, "", file)
     cfg = replace(cfg, source=file)
     _check_fleet(cfg, file)
+    cfg = replace(cfg, controller=replace(cfg.controller, law_options=_check_law_options(cfg.controller, file)))
     return _resolve_addresses(cfg)
 
 

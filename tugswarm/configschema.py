@@ -2,8 +2,9 @@
 
 This is the machinery only; the fleet schema is in :mod:`tugswarm.config`. Any frozen dataclass can be
 a section: its fields' annotations say what a table may hold. Supported field types: ``bool``,
-``int``, ``float``, ``str``, ``Literal[...]``, ``X | None``, nested dataclasses, ``tuple[X, ...]``
-and fixed ``tuple[X, Y]`` of any of these. Unknown keys are errors (a typo never goes unnoticed), and a
+``int``, ``float``, ``str``, ``Literal[...]``, ``X | None``, nested dataclasses, ``tuple[X, ...]``,
+fixed ``tuple[X, Y]`` and ``dict[str, X]`` (a table of free keys, e.g. a law's options, whose keys
+the section checks itself) of any of these. Unknown keys are errors (a typo never goes unnoticed), and a
 ``ValueError`` raised by a dataclass's own validation whose message starts with ``"<field>: "`` is
 re-labelled with the full key path.
 """
@@ -17,7 +18,7 @@ import types
 import typing
 from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 
-__all__ = ["ConfigError", "build_section", "to_table"]
+__all__ = ["ConfigError", "build_section", "convert", "to_table"]
 
 T = TypeVar("T")
 
@@ -71,6 +72,13 @@ def _convert(value: Any, tp: Any, path: str, file: str) -> Any:
         if not isinstance(value, dict):
             raise ConfigError(file, path, f"must be a table, got {type(value).__name__}")
         return build_section(tp, value, path, file)
+    if origin is dict:
+        key_type, value_type = get_args(tp)
+        if not isinstance(value, dict):
+            raise ConfigError(file, path, f"must be a table, got {type(value).__name__}")
+        if key_type is not str:
+            raise ConfigError(file, path, f"unsupported schema type {_type_name(tp)} (a bug in the schema)")
+        return {k: _convert(v, value_type, _join(path, k), file) for k, v in value.items()}
     if origin is tuple:
         args = get_args(tp)
         if not isinstance(value, (list, tuple)):
@@ -99,6 +107,15 @@ def _convert(value: Any, tp: Any, path: str, file: str) -> Any:
             raise ConfigError(file, path, f"must be a string, got {value!r}")
         return value
     raise ConfigError(file, path, f"unsupported schema type {_type_name(tp)} (a bug in the schema)")
+
+
+def convert(value: Any, tp: Any, path: str, file: str = "<config>") -> Any:
+    """Check and convert one TOML value to the schema type ``tp`` (the types of the module doc).
+
+    Raises:
+        ConfigError: naming ``path`` and ``file`` when the value does not fit.
+    """
+    return _convert(value, tp, path, file)
 
 
 def build_section(cls: type[T], table: dict[str, Any], path: str = "", file: str = "<config>") -> T:
@@ -147,4 +164,6 @@ def to_table(section: Any) -> Any:
         return {f.name: to_table(getattr(section, f.name)) for f in dataclasses.fields(section) if f.init}
     if isinstance(section, tuple):
         return [to_table(v) for v in section]
+    if isinstance(section, dict):
+        return {k: to_table(v) for k, v in section.items()}
     return section

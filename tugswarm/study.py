@@ -164,7 +164,8 @@ def run_study(cfg: FleetConfig, trials: int, seed: int, laws: list[str], *,
     digest = hashlib.sha256(np.ascontiguousarray(starts).tobytes()).hexdigest()[:16]  # same trials for every law
     rows = []
     for name in laws:
-        law = make_law(name)
+        # the config's [controller.law_options] belong to its own law; other laws run on their defaults
+        law = make_law(name, **(cfg.controller.law_options if name == cfg.controller.law else {}))
         began, cpu = time.perf_counter(), time.process_time()
         result = simulate(starts, cfg.hull, cfg.field, law, sim)
         wall = time.perf_counter() - began

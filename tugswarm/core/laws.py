@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+import dataclasses
+import inspect
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, get_type_hints, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,6 +45,7 @@ __all__ = [
     "PaperLaw",
     "grouped_pairs",
     "grouped_potential",
+    "law_options",
     "make_law",
     "register_law",
     "saturate",
@@ -249,6 +252,32 @@ def register_law(name: str, factory: Callable[..., ControlLaw]) -> None:
     if name in LAWS:
         raise ValueError(f"name: law {name!r} is already registered")
     LAWS[name] = factory
+
+
+NOT_OPTIONS = frozenset({"name", "own_index"})
+"""Factory parameters that are not a fleet's law options: ``name`` is the registry's, and ``own_index`` is one
+robot's identity (its sweep parity), set per tug from its fleet index (``for_robot``), never fleet-wide."""
+
+
+def law_options(name: str) -> dict[str, Any]:
+    """The keyword options the law ``name`` accepts (``[controller.law_options]``): option -> its type.
+
+    A dataclass factory's init fields (their annotations), else the factory's keyword parameters
+    (annotation, ``Any`` when there is none), less :data:`NOT_OPTIONS`.
+
+    Raises:
+        ValueError: naming ``law`` when no law has that name.
+    """
+    try:
+        factory = LAWS[name]
+    except KeyError:
+        raise ValueError(f"law: unknown law {name!r} (known: {', '.join(sorted(LAWS))})") from None
+    if dataclasses.is_dataclass(factory) and isinstance(factory, type):
+        hints = get_type_hints(factory)
+        return {f.name: hints[f.name] for f in dataclasses.fields(factory) if f.init and f.name not in NOT_OPTIONS}
+    params = inspect.signature(factory).parameters.values()
+    return {p.name: (Any if p.annotation is inspect.Parameter.empty else p.annotation) for p in params
+            if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) and p.name not in NOT_OPTIONS}
 
 
 def make_law(name: str, **options: Any) -> ControlLaw:

@@ -83,7 +83,7 @@ class TugCore:
         self.config = config
         self.tuning = tuning or CoreTuning()
         self.hull, self.field = config.hull, config.field
-        law = make_law(config.controller.law)
+        law = make_law(config.controller.law, **config.controller.law_options)
         identify = getattr(law, "for_robot", None)  # a law with per-robot identity (capture: its sweep parity)
         self.law = identify(config.tug_index(tug_id)) if identify is not None else law
         c = config.controller
