@@ -49,7 +49,9 @@ def main() -> None:
     args = ap.parse_args()
 
     work = Path(tempfile.mkdtemp(prefix="bench_replay_"))
-    cfg = demo_config(f'controller.law="{args.law}"')
+    # the demo's [controller.law_options] belong to its own law (capture): another law runs on its defaults
+    keep = args.law == demo_config().controller.law
+    cfg = demo_config(f'controller.law="{args.law}"', *([] if keep else ["controller.law_options={}"]))
     t0 = time.perf_counter()
     sitl_mission(work, cfg, args.seconds, tug_ids=["tug1"], start_at_s=2.0)
     gen_s = time.perf_counter() - t0

@@ -3,7 +3,7 @@
 A live run differs from the next by milliseconds of message timing and by the cores' estimates at
 START (docs/launch.md, "What is still nondeterministic"). Lock-step is deterministic, so here that
 noise is put in on purpose, the same draws for every variant: per trial ``k`` the world's seed
-(``fleet.seed`` = k: SITL sensor noise, radio loss), the autopilot-link and zenoh latencies (drawn
+(``fleet.seed`` = k: SITL sensor noise, radio loss; ``--fixed-seed`` keeps the config's, as live runs do), the autopilot-link and zenoh latencies (drawn
 in 1-6 ms and 0.5-4 ms) and each tug's start (moved by up to ``--jitter-m`` in x and y and
 ``--jitter-deg`` in yaw). A variant is ``NAME=override;override`` (``section.key=value``, as
 ``tugswarm replay --set``; ``tug:ID.start_xy_m=[x, y]`` moves one tug), e.g. ``nocorner=controller.law_options.corner_steer=false``; ``NAME=`` is
@@ -57,7 +57,7 @@ def with_overrides(cfg, overrides: list[str]):  # noqa: ANN001
     return cfg
 
 
-def perturbed(cfg, k: int, jitter_m: float, jitter_deg: float) -> tuple:  # noqa: ANN001
+def perturbed(cfg, k: int, jitter_m: float, jitter_deg: float, reseed: bool = True) -> tuple:  # noqa: ANN001
     """Trial ``k``'s config and link latencies [ms] (the same draws whatever the variant)."""
     rng = np.random.default_rng([k, 0xD3])
     mav_ms, zen_ms = float(rng.uniform(1.0, 6.0)), float(rng.uniform(0.5, 4.0))
@@ -69,7 +69,8 @@ def perturbed(cfg, k: int, jitter_m: float, jitter_deg: float) -> tuple:  # noqa
                                         start_yaw_deg=tug.start_yaw_deg + dyaw))
     if k == 0:  # trial 0: the config exactly, lock-step's default links
         return cfg, 2.0, 1.0
-    return dataclasses.replace(cfg, tugs=tuple(tugs), fleet=dataclasses.replace(cfg.fleet, seed=k)), mav_ms, zen_ms
+    fleet = dataclasses.replace(cfg.fleet, seed=k) if reseed else cfg.fleet
+    return dataclasses.replace(cfg, tugs=tuple(tugs), fleet=fleet), mav_ms, zen_ms
 
 
 def distance(a: dict, b: dict) -> float:
@@ -100,18 +101,20 @@ def main() -> int:
     p.add_argument("--jitter-m", type=float, default=0.02)
     p.add_argument("--jitter-deg", type=float, default=2.0)
     p.add_argument("--mode-m", type=float, default=0.05)
+    p.add_argument("--fixed-seed", action="store_true", help="keep fleet.seed (a live run's world noise) in every trial")
     p.add_argument("--quiet", action="store_true", help="no per-trial lines")
     args = p.parse_args()
     base = load_config(args.config)
     print(f"load average at start: {' '.join(f'{x:.1f}' for x in os.getloadavg())}; {args.config}, {args.trials} "
-          f"trials, start jitter {args.jitter_m} m / {args.jitter_deg} deg", flush=True)
+          f"trials, start jitter {args.jitter_m} m / {args.jitter_deg} deg, "
+          f"{'fixed seed' if args.fixed_seed else 'seed = trial'}", flush=True)
     baseline_ttg = None
     for spec in args.variants:
         name, _, rest = spec.partition("=")
         cfg = with_overrides(base, [o for o in rest.split(";") if o])
         summaries, walls = [], []
         for k in range(args.trials):
-            trial_cfg, mav_ms, zen_ms = perturbed(cfg, k, args.jitter_m, args.jitter_deg)
+            trial_cfg, mav_ms, zen_ms = perturbed(cfg, k, args.jitter_m, args.jitter_deg, not args.fixed_seed)
             t0 = time.monotonic()
             s, _ = run_variant(trial_cfg, mav_ms, zen_ms)
             walls.append(time.monotonic() - t0)

@@ -143,6 +143,7 @@ def demo_config(*overrides: str) -> Any:
     return apply_overrides(cfg, list(overrides)) if overrides else cfg
 
 
-PAPER_LAW = 'controller.law="paper"'
+PAPER_LAW = ('controller.law="paper"', "controller.law_options={}")
 """The paper's law (``u = -k grad phi``), whose setpoints depend on every field parameter: the
-replay and what-if tests use it whatever law the demo ships with."""
+replay and what-if tests use it whatever law the demo ships with (``demo_config(*PAPER_LAW)``; the
+demo's ``[controller.law_options]`` are the capture law's, so they go too)."""

@@ -97,7 +97,7 @@ def test_unreadable_and_malformed_files_name_the_file(tmp_path: Path) -> None:
 
 def test_overrides_and_round_trip() -> None:
     cfg = load_config(DEMO)
-    changed = apply_overrides(cfg, ["field.k=0.3", "controller.law='paper'"])
+    changed = apply_overrides(cfg, ["field.k=0.3", "controller.law='paper'", "controller.law_options={}"])
     assert changed.field.k == 0.3 and cfg.field.k != 0.3
     assert parse_config(config_to_table(cfg), cfg.source) == cfg
     with pytest.raises(ConfigError, match="field.k"):
@@ -166,7 +166,9 @@ def test_law_options_must_be_a_table_and_belong_to_the_law() -> None:
 
 
 def test_a_bad_law_option_in_a_file_is_named_before_anything_starts(tmp_path: Path) -> None:
-    text = DEMO.read_text().replace("[controller]\n", "[controller.law_options]\ncorner_stear = false\n\n[controller]\n", 1)
+    text = DEMO.read_text()
+    assert text.count("\ncorner_steer = false\n") == 1  # the demo's own option, misspelt
+    text = text.replace("\ncorner_steer = false\n", "\ncorner_stear = false\n")
     bad = tmp_path / "bad.toml"
     bad.write_text(text)
     with pytest.raises(ConfigError) as info:

@@ -17,7 +17,7 @@ from tugswarm.loop import TugCodecs, build, pump
 from tugswarm.record import CoreOut, LogOut, MavlinkIn, MavlinkOut, TickIn, ZenohIn, ZenohOut
 from tugswarm.record.canonical import canonical_json
 
-CFG = demo_config(PAPER_LAW)
+CFG = demo_config(*PAPER_LAW)
 FLEET = CFG.fleet.name
 SYSID = CFG.tug("tug1").sysid
 

@@ -36,7 +36,7 @@ TUGS = ["tug1", "tug2"]
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """20 s of the demo fleet (paper law) in SITL, two tugs with cores (started at 2 s), recorded as a daemon would."""
     root = tmp_path_factory.mktemp("run")
-    sitl_mission(root, demo_config(PAPER_LAW), 20.0, tug_ids=TUGS, start_at_s=2.0)
+    sitl_mission(root, demo_config(*PAPER_LAW), 20.0, tug_ids=TUGS, start_at_s=2.0)
     return root
 
 
@@ -73,7 +73,7 @@ def test_the_log_header_carries_config_seed_and_versions(run_dir: Path) -> None:
 
     header, _ = read_mission_log(run_dir / "tugs" / "tug2" / "mission.mcap")
     assert header.tug_id == "tug2" and header.seed == demo_config().fleet.seed
-    assert header.config == json.loads(json.dumps(config_to_table(demo_config(PAPER_LAW))))
+    assert header.config == json.loads(json.dumps(config_to_table(demo_config(*PAPER_LAW))))
     assert header.git_describe and header.epoch_offset_s == EPOCH_S
 
 
@@ -254,17 +254,18 @@ def test_the_logged_law_options_rebuild_the_same_law(tmp_path: Path) -> None:
     from tugswarm.config import apply_overrides
     from tugswarm.fleet.lockstep import Lockstep, LockstepOptions
 
-    cfg = apply_overrides(demo_config(), ["controller.law='capture'", "controller.law_options.lane_factor=1.6",
+    cfg = apply_overrides(demo_config(), ["controller.law='capture'", "controller.law_options.speed_limit_mps=0.2",
                                           "controller.law_options.corner_steer=false"])
     (tmp_path / "r").mkdir()
     Lockstep(cfg, tmp_path / "r", LockstepOptions(timeout_s=5.0, hold_s=0.2)).run()
     src = tmp_path / "r" / "tugs" / "tug1" / "mission.mcap"
     header, _ = read_mission_log(src)
-    assert header.config["controller"]["law_options"] == {"lane_factor": 1.6, "corner_steer": False}
+    logged = header.config["controller"]["law_options"]
+    assert logged["speed_limit_mps"] == 0.2 and logged["corner_steer"] is False and logged == cfg.controller.law_options
     result = replay_log(src)
     assert result.identical and result.outputs_compared > 50, result.verdict()
     config = json.loads(json.dumps(header.config))
-    config["controller"]["law_options"] = {"corner_steer": False}  # lane_factor back to the law's default
+    del config["controller"]["law_options"]["speed_limit_mps"]  # back to the law's default (the tugs' vmax 0.3)
     _rewrite(src, tmp_path / "m.mcap", lambda r: r, header=replace(header, config=config))
     diverged = replay_log(tmp_path / "m.mcap")
     assert diverged.divergence is not None and "VelocitySetpoint" in diverged.divergence.logged.canonical

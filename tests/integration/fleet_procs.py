@@ -42,6 +42,8 @@ def write_config(tmp_path: Path, *, tugs: list[tuple[str, int, float, float, flo
     udp = free_block(socket.SOCK_DGRAM, n + 1, 10)
     tcp = free_block(socket.SOCK_STREAM, n + 3)
     text = re.sub(r"^law = .*$", f'law = "{law}"', text, count=1, flags=re.M)
+    if law != "capture":  # the demo's [controller.law_options] are the capture law's
+        text = re.sub(r"^\[controller\.law_options\][^\[]*", "", text, count=1, flags=re.M)
     if vmax_mps is not None:
         text = re.sub(r"^vmax_mps = .*$", f"vmax_mps = {vmax_mps}", text, count=1, flags=re.M)
     text, k1 = re.subn(r"\[sitl\][^\[]*", f"[sitl]\nbase_port = {udp}\nport_stride = 10\n\n", text)
