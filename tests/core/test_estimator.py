@@ -209,6 +209,49 @@ def test_first_heading_is_accepted_whatever_the_guess() -> None:
     assert e is not None and e.yaw_rad == pytest.approx(-2.5, abs=0.05)
 
 
+
+def _settled_heading(with_rate: bool) -> OwnEstimator:
+    """An own track fixed at the origin, heading 0 for 3 s (a confident heading)."""
+    own = _own_at(0.0, 0.0, 0.0, 0.0, 0.0)
+    for k in range(1, 31):
+        t = 0.1 * k
+        own.update_fix(t, np.zeros(2), np.zeros(2))
+        assert own.update_heading(t, 0.0, 0.0 if with_rate else None) is Verdict.ACCEPTED
+    return own
+
+
+@pytest.mark.parametrize("with_rate", [True, False])
+def test_a_heading_refused_ten_times_in_a_row_restarts_the_heading_only(with_rate: bool) -> None:
+    # The hull turned by 1 rad at once (a magnet capture, a collision): the gate refuses it at first,
+    # then the heading restarts from the sensor; position and velocity keep their estimate.
+    own = _settled_heading(with_rate)
+    before = own.estimate(3.0)
+    assert before is not None
+    verdicts = []
+    for k in range(1, P.reinit_after_rejects + 1):
+        t = 3.0 + 0.1 * k
+        own.update_fix(t, np.zeros(2), np.zeros(2))
+        verdicts.append(own.update_heading(t, 1.0, 0.0 if with_rate else None))
+    assert verdicts[:-1] == [Verdict.GATED] * (P.reinit_after_rejects - 1) and verdicts[-1] is Verdict.RESET
+    after = own.estimate(4.0)
+    assert after is not None
+    assert after.yaw_rad == pytest.approx(1.0, abs=1e-9) and abs(after.yaw_rate_radps) < 0.05
+    assert np.allclose(after.position_m, before.position_m, atol=0.01)
+    assert np.allclose(after.velocity_mps, 0.0, atol=0.01)
+    assert _psd_symmetric(own.track.P)
+    assert own.update_heading(4.1, 1.0, 0.0 if with_rate else None) is Verdict.ACCEPTED  # and tracks from there
+
+
+def test_a_heading_spike_is_refused_and_does_not_restart_the_heading() -> None:
+    own = _settled_heading(True)
+    for k in range(1, 31):  # a spike every third sample: never ten refusals in a row
+        t = 3.0 + 0.1 * k
+        own.update_fix(t, np.zeros(2), np.zeros(2))
+        verdict = own.update_heading(t, 1.0 if k % 3 == 0 else 0.0, 0.0)
+        assert verdict is (Verdict.GATED if k % 3 == 0 else Verdict.ACCEPTED)
+    e = own.estimate(6.0)
+    assert e is not None and abs(e.yaw_rad) < 0.01
+
 def test_wrap_angle_range() -> None:
     for a in (-10.0, -math.pi, 0.0, math.pi, 7.0):
         assert -math.pi <= wrap_angle(a) < math.pi

@@ -175,7 +175,22 @@ class OwnEstimator:
             z, H, R = np.array([yaw_rad, yaw_rate_radps]), _H_HEADING, self._R_heading
         else:
             z, H, R = np.array([yaw_rad]), _H_YAW, self._R_yaw
-        verdict = self.track.update(tm, z, H, R, angles=(0,), source="heading")
+        track = self.track
+
+        def restart_heading() -> tuple[np.ndarray, np.ndarray]:
+            # The autopilot's heading is a primary sensor: refused ten times in a row, it is right and the
+            # filter is wrong (the hull was turned by a force the model has no input for: a magnet
+            # capture, a collision, a human). Only yaw (and yaw rate, if measured) restart from it; the
+            # position and velocity keep their state, their cross-covariance with the heading dropped.
+            x, P = track.predicted(tm)
+            rows = [4] if yaw_rate_radps is None else [4, 5]
+            x[rows] = z
+            P[rows, :] = 0.0
+            P[:, rows] = 0.0
+            P[rows, rows] = np.diag(R)
+            return x, P
+
+        verdict = track.update(tm, z, H, R, angles=(0,), reinit=restart_heading, source="heading")
         if verdict.used:
             self.heading_known = True
         return verdict
