@@ -47,6 +47,8 @@ _H_POS = np.eye(2, 6)
 _H_HEADING = np.zeros((2, 6))
 _H_HEADING[0, 4] = _H_HEADING[1, 5] = 1.0
 _H_YAW = _H_HEADING[:1]
+# The same measurements as slices of the state (Track.update's ``select``: H is those rows of the identity).
+_S_POS_VEL, _S_POS, _S_HEADING, _S_YAW = slice(0, 4), slice(0, 2), slice(4, 6), slice(4, 5)
 
 
 @dataclass(frozen=True, slots=True)
@@ -154,14 +156,14 @@ class OwnEstimator:
         if self._R_fix is None or self._R_fix[0] != sp:
             self._R_fix = (sp, np.diag([sp**2, sp**2, p.gps_vel_std_mps**2, p.gps_vel_std_mps**2]), np.eye(2) * sp**2)
         if vel is not None:
-            z, H, R = np.concatenate([pos, vel]), _H_POS_VEL, self._R_fix[1]
+            z, H, R, sel = np.concatenate([pos, vel]), _H_POS_VEL, self._R_fix[1], _S_POS_VEL
         else:
-            z, H, R = pos, _H_POS, self._R_fix[2]
+            z, H, R, sel = pos, _H_POS, self._R_fix[2], _S_POS
         # No reinit for the own tug: a position that jumps away is held off until the prediction's
         # covariance has grown enough to explain it (tens of seconds for 50 m), while the node
         # holds the tug. Restarting on the jumped fix after a few samples would steer the boat
         # by a possibly wrong GPS.
-        return self.track.update(tm, z, H, R, source="fix")
+        return self.track.update(tm, z, H, R, source="fix", select=sel)
 
     def update_heading(self, t: float, yaw_rad: float, yaw_rate_radps: float | None) -> Verdict:
         """Fuse a heading (ENU yaw) and optionally a yaw rate, measured at ``t``."""
@@ -172,9 +174,9 @@ class OwnEstimator:
         if tm is None:
             return Verdict.OUT_OF_ORDER
         if yaw_rate_radps is not None:
-            z, H, R = np.array([yaw_rad, yaw_rate_radps]), _H_HEADING, self._R_heading
+            z, H, R, sel = np.array([yaw_rad, yaw_rate_radps]), _H_HEADING, self._R_heading, _S_HEADING
         else:
-            z, H, R = np.array([yaw_rad]), _H_YAW, self._R_yaw
+            z, H, R, sel = np.array([yaw_rad]), _H_YAW, self._R_yaw, _S_YAW
         track = self.track
 
         def restart_heading() -> tuple[np.ndarray, np.ndarray]:
@@ -190,7 +192,7 @@ class OwnEstimator:
             P[rows, rows] = np.diag(R)
             return x, P
 
-        verdict = track.update(tm, z, H, R, angles=(0,), reinit=restart_heading, source="heading")
+        verdict = track.update(tm, z, H, R, angles=(0,), reinit=restart_heading, source="heading", select=sel)
         if verdict.used:
             self.heading_known = True
         return verdict
@@ -216,6 +218,7 @@ class OwnEstimator:
 
 
 _H_BARGE_POSE = np.eye(3, 6)  # [x, y, yaw] out of the barge state
+_S_BARGE_POSE = slice(0, 3)
 
 
 def _barge_motion_h(x: np.ndarray) -> np.ndarray:
@@ -277,7 +280,7 @@ class BargeEstimator:
         # estimator up to relinearisation). Keeping every innovation at <= 4 dimensions keeps it on
         # kalman.small_inverse's closed forms (scipy's inv, which filterpy's update calls, went to
         # OpenBLAS's threaded path for 5x5 and larger: milliseconds per call on a loaded 2-core machine).
-        pose = self.track.update(t, z[0:3], _H_BARGE_POSE, R_pose, angles=(2,), reinit=init, source="pose")
+        pose = self.track.update(t, z[0:3], _H_BARGE_POSE, R_pose, angles=(2,), reinit=init, source="pose", select=_S_BARGE_POSE)
         if pose is Verdict.ACCEPTED:
             self.track.update(t, z[3:6], _barge_motion_H, self._R_motion, hx=_barge_motion_h, source="motion")
         return pose
@@ -304,12 +307,13 @@ class NeighbourTrack:
     table passes a message's numbers as tuples).
     """
 
-    __slots__ = ("params", "track")
+    __slots__ = ("params", "track", "_floor", "_r_vel")
 
     def __init__(
         self, params: EstimatorParams, t: float, position_m: np.ndarray, velocity_mps: np.ndarray, pos_cov_m2: np.ndarray
     ) -> None:
         self.params = params
+        self._floor, self._r_vel = params.min_pos_std_m**2, params.neighbour_vel_std_mps**2  # _R's constants
         R = self._R_matrix(*self._R(pos_cov_m2))
         x0 = np.array([position_m[0], position_m[1], velocity_mps[0], velocity_mps[1]], dtype=float)
         self.track = Track(CV_MODEL, x0, R, t, params)
@@ -317,10 +321,9 @@ class NeighbourTrack:
     def _R(self, pos_cov_m2: np.ndarray) -> tuple[tuple[float, float, float], float]:
         # The reported position covariance, symmetrised, plus the floor, as (xx, xy, yy); the
         # velocity variance from the params. On Python floats: this runs for every neighbour message.
-        p = self.params
         (xx, xy), (yx, yy) = pos_cov_m2.tolist() if isinstance(pos_cov_m2, np.ndarray) else pos_cov_m2
-        floor = p.min_pos_std_m**2
-        return (0.5 * (xx + xx) + floor, 0.5 * (xy + yx), 0.5 * (yy + yy) + floor), p.neighbour_vel_std_mps**2
+        floor = self._floor
+        return (0.5 * (xx + xx) + floor, 0.5 * (xy + yx), 0.5 * (yy + yy) + floor), self._r_vel
 
     @staticmethod
     def _R_matrix(r_pos: tuple[float, float, float], r_vel: float) -> np.ndarray:

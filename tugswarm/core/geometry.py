@@ -120,6 +120,8 @@ class Hull:
     _next: np.ndarray = field(init=False, repr=False)
     _columns: tuple[np.ndarray, ...] = field(init=False, repr=False)
     _vertex_normals: np.ndarray = field(init=False, repr=False)
+    _last: list = field(init=False, repr=False, compare=False)
+    """``[(px, py, result)]``: `_project_xy`'s last point and answer (a tick projects the own point three times)."""
 
     def __post_init__(self) -> None:
         v = _as_vertex_array(self.vertices)
@@ -178,6 +180,7 @@ class Hull:
                           t[:, 0].copy(), t[:, 1].copy(), lengths)),
         ):
             object.__setattr__(self, name, value)
+        object.__setattr__(self, "_last", [(math.nan, math.nan, None)])
 
     # ----------------------------------------------------------------- constructors
     @classmethod
@@ -230,7 +233,14 @@ class Hull:
         that foot; the first edge attaining the minimum wins (ties only on the inner medial axis,
         or at a vertex both adjacent edges reach). Then ``rbar`` is snapped to the exact vertex
         when the foot is clipped. :meth:`closest_boundary_points` does the same arithmetic.
+
+        The answer for the last point asked is kept and returned again for the same point (equal
+        and non-zero coordinates: the same bits; a zero may be -0.0, NaN never equals): a control
+        tick projects the own tug three times (field, law, docking limit).
         """
+        last = self._last[0]
+        if px == last[0] and py == last[1] and px != 0.0 and py != 0.0:
+            return last[2]
         best = math.inf
         bi = 0
         bs = 0.0
@@ -258,7 +268,9 @@ class Hull:
         dx = px - qx
         dy = py - qy
         dist = math.sqrt(dx * dx + dy * dy)
-        return qx, qy, on_edge, index, tx, ty, (dist if outside else -dist)
+        out = qx, qy, on_edge, index, tx, ty, (dist if outside else -dist)
+        self._last[0] = (px, py, out)
+        return out
 
     def closest_boundary_point(self, p: Any) -> BoundaryPoint:
         """Closest point ``rbar`` of the boundary to ``p`` (2,), with its feature and normal."""

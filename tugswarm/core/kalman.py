@@ -282,7 +282,7 @@ class Track:
             last measurement offered, ``K``, ``x_prior``, ``P_prior`` of the last one accepted.
     """
 
-    __slots__ = ("model", "params", "ekf", "t", "rejects", "last_d2", "_fq")
+    __slots__ = ("model", "params", "ekf", "t", "rejects", "last_d2", "_fq", "_lists")
 
     def __init__(self, model: Model, x0: np.ndarray, P0: np.ndarray, t: float, params: EstimatorParams) -> None:
         self.model = model
@@ -292,6 +292,8 @@ class Track:
         self.rejects: dict[str, int] = {}
         self.last_d2 = 0.0
         self._fq: tuple[float, np.ndarray, np.ndarray] | None = None  # (dt, F, Q) of a linear model, reused
+        # (x, P, x as a list, P as rows) after update_full_cv: its next call reuses the lists while x and P are still those arrays
+        self._lists: tuple[np.ndarray, np.ndarray, list, list] | None = None
         self._set(np.asarray(x0, dtype=float).copy(), _symmetric(np.asarray(P0, dtype=float)))
 
     @property
@@ -362,6 +364,7 @@ class Track:
         angles: tuple[int, ...] = (),
         reinit: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None,
         source: str = "z",
+        select: slice | None = None,
     ) -> Verdict:
         """Gate and fuse measurement ``z`` taken at ``t``.
 
@@ -377,6 +380,12 @@ class Track:
                 accepted once the track is uncertain enough to explain it).
             source: which sensor this is; consecutive refusals are counted per source (a heading
                 accepted between two refused positions must not clear the position's count).
+            select: when ``H`` is the rows ``select`` of the identity (the measurement is a slice
+                of the state: the own fix, heading, the barge pose), those rows: the products with
+                ``H`` (``P H'``, ``H P H'``, ``H x``, ``K H``) are then taken by slicing instead of
+                matrix products. The same numbers: a product with a 0/1 selection matrix adds exact
+                zeros to the one selected entry (only an entry that is itself ``-0.0`` could come
+                out as ``+0.0`` of the product; ``I - K H`` is equal bit for bit either way).
 
         Returns:
             The verdict; the track changes only when it is ``ACCEPTED`` or ``RESET``.
@@ -393,10 +402,16 @@ class Track:
         # filterpy's update (module doc), split at the gate: the innovation y, S and S^-1 first
         # (d2 = y' S^-1 y needs nothing more), the gain and the Joseph-form covariance only for a
         # measurement the gate lets through.
-        PHT = P_pred @ Hm.T
-        S = Hm @ PHT + R
+        if select is not None:
+            PHT = P_pred[:, select].copy()  # = P_pred @ Hm.T (see select), C-contiguous as the product is
+            S = PHT[select] + R
+            hxp = x_pred[select]
+        else:
+            PHT = P_pred @ Hm.T
+            S = Hm @ PHT + R
+            hxp = hx(x_pred) if hx is not None else Hm @ x_pred
         SI = small_inverse(S)
-        y = np.subtract(z, hx(x_pred) if hx is not None else Hm @ x_pred)
+        y = np.subtract(z, hxp)
         for i in angles:
             y[i] = wrap_angle(float(y[i]))
         ekf = self.ekf
@@ -406,7 +421,11 @@ class Track:
         if not (self.last_d2 <= gate_threshold(len(z), self.params.gate_probability)):
             return self._refused(t, reinit, source)
         K = PHT @ SI
-        I_KH = _EYE[self.model.dim] - K @ Hm
+        if select is not None:
+            I_KH = _EYE[self.model.dim].copy()
+            I_KH[:, select] -= K  # = I - K @ Hm: the selected columns, the others 1 - 0 and 0 - 0
+        else:
+            I_KH = _EYE[self.model.dim] - K @ Hm
         P_post = I_KH @ P_pred @ I_KH.T + K @ R @ K.T  # P = (I-KH)P(I-KH)' + KRK' (filterpy's order)
         self.rejects[source] = 0
         ekf.K, ekf.x_prior, ekf.P_prior = K, x_pred, P_pred
@@ -442,7 +461,12 @@ class Track:
         if t < self.t:
             return Verdict.OUT_OF_ORDER
         ekf = self.ekf
-        x0, P0 = ekf.x.tolist(), ekf.P.tolist()
+        x_arr, P_arr = ekf.x, ekf.P
+        cached = self._lists
+        if cached is not None and cached[0] is x_arr and cached[1] is P_arr:
+            x0, P0 = cached[2], cached[3]  # the lists x and P were made from (below): the same numbers
+        else:
+            x0, P0 = x_arr.tolist(), P_arr.tolist()
         if reinit is None or _all_finite(x0, P0):  # (= self.finite, on the lists) else corrupted: update restarts it
             gate = gate_threshold(4, self.params.gate_probability)
             out = cv_update(x0, P0, t - self.t, self.params.neighbour_accel_psd, z, r_pos, r_vel, gate)
@@ -452,7 +476,8 @@ class Track:
                     return self._refused(t, reinit, source)
                 self.rejects[source] = 0
                 self.t = max(self.t, t)
-                ekf.x, ekf.P = np.array(x), np.array(P)
+                ekf.x, ekf.P = x_arr, P_arr = np.array(x), np.array(P)
+                self._lists = (x_arr, P_arr, x, P)  # nothing modifies x_arr, P_arr or the lists in place
                 return Verdict.ACCEPTED
         (rxx, rxy, ryy) = r_pos
         R = np.array([[rxx, rxy, 0.0, 0.0], [rxy, ryy, 0.0, 0.0], [0.0, 0.0, r_vel, 0.0], [0.0, 0.0, 0.0, r_vel]])

@@ -439,6 +439,9 @@ def _exact_qp(u0x: float, u0y: float, cons: list[tuple[float, float, float]]) ->
     costs.sort()
     for _, i in costs:
         cx, cy = cands[i]
-        if all(ax * cx + ay * cy - b >= -1e-12 for ax, ay, b, _ in live):
+        for ax, ay, b, _ in live:  # feasible: every live half-plane holds (a loop: cheaper than all() of a generator)
+            if not ax * cx + ay * cy - b >= -1e-12:
+                break
+        else:
             return cx, cy
     return None
