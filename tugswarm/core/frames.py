@@ -60,22 +60,32 @@ class GeoOrigin:
             raise ValueError(f"alt_m: must be finite, got {self.alt_m!r}")
 
 
-_ORIGIN_ECEF: dict[GeoOrigin, tuple[float, float, float]] = {}
+_ORIGIN_ENU: dict[GeoOrigin, tuple] = {}  # origin -> (its ECEF, cos lon0, sin lon0, cos lat0, sin lat0)
+_WGS84 = pymap3d.Ellipsoid.from_name("wgs84")  # geodetic2ecef's default ellipsoid
+_cos, _sin, _radians = pymap3d.mathfun.cos, pymap3d.mathfun.sin, pymap3d.mathfun.radians  # the functions uvw2enu uses
 
 
 def geodetic_to_enu(lat_deg: float, lon_deg: float, origin: GeoOrigin, alt_m: float | None = None) -> tuple[float, float]:
     """Latitude/longitude to world (x east, y north) [m]. Altitude defaults to the origin's (boats float).
 
     ``pymap3d.geodetic2enu``, step by step with pymap3d's own functions: both points to ECEF, the
-    difference rotated into the origin's ENU (``uvw2enu``); the origin's ECEF is computed once per
-    origin (every own position came here: one `geodetic2ecef` less each). The same operations in the
-    same order: the same floats (tests/core/test_frames.py).
+    difference rotated into the origin's ENU (``uvw2enu``'s arithmetic). What depends on the origin
+    alone is computed once per origin (every own position comes here): its ECEF and the sines and
+    cosines ``uvw2enu`` takes of its latitude and longitude (pymap3d's numpy functions, so the same
+    numbers); the WGS-84 ellipsoid ``geodetic2ecef`` builds on every call without one is built once.
+    The same operations in the same order: the same floats (tests/core/test_frames.py).
     """
-    o = _ORIGIN_ECEF.get(origin)
+    o = _ORIGIN_ENU.get(origin)
     if o is None:
-        o = _ORIGIN_ECEF[origin] = pymap3d.geodetic2ecef(origin.lat_deg, origin.lon_deg, origin.alt_m)
-    x, y, z = pymap3d.geodetic2ecef(lat_deg, lon_deg, origin.alt_m if alt_m is None else alt_m)
-    east, north, _up = pymap3d.uvw2enu(x - o[0], y - o[1], z - o[2], origin.lat_deg, origin.lon_deg)
+        lat0, lon0 = _radians(origin.lat_deg), _radians(origin.lon_deg)
+        o = _ORIGIN_ENU[origin] = (pymap3d.geodetic2ecef(origin.lat_deg, origin.lon_deg, origin.alt_m),
+                                   _cos(lon0), _sin(lon0), _cos(lat0), _sin(lat0))
+    (ox, oy, oz), cos_lon0, sin_lon0, cos_lat0, sin_lat0 = o
+    x, y, z = pymap3d.geodetic2ecef(lat_deg, lon_deg, origin.alt_m if alt_m is None else alt_m, ell=_WGS84)
+    u, v, w = x - ox, y - oy, z - oz
+    t = cos_lon0 * u + sin_lon0 * v  # uvw2enu (its Up is not needed)
+    east = -sin_lon0 * u + cos_lon0 * v
+    north = -sin_lat0 * t + cos_lat0 * w
     return float(east), float(north)
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
+from itertools import chain
 from typing import TYPE_CHECKING, Any
 
 from tugswarm.core.field_params import FieldParams
@@ -282,7 +283,7 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
     nbrs = [(float(a), float(b)) for a, b in (neighbours.tolist() if hasattr(neighbours, "tolist") else neighbours)]
     flags = [bool(f) for f in (neighbours_attached.tolist() if hasattr(neighbours_attached, "tolist")
                                else neighbours_attached)]
-    if not all(math.isfinite(v) for v in (px, py, *(c for xy in nbrs for c in xy))):
+    if not (math.isfinite(px) and math.isfinite(py) and all(map(math.isfinite, chain.from_iterable(nbrs)))):
         raise ValueError("positions: must be finite (found NaN or inf)")
     if len(flags) != len(nbrs):
         raise ValueError(f"neighbours_attached: {len(flags)} flags for {len(nbrs)} neighbours")

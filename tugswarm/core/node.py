@@ -39,7 +39,7 @@ from tugswarm.core.laws import make_law
 from tugswarm.core.messages import BargePose, FleetCommand, FleetCommandKind, TugState, TugStatus
 from tugswarm.core.messages import Phase as WirePhase
 from tugswarm.core.modes import CONTROLLING, Phase, Trigger, step
-from tugswarm.core.neighbours import NeighbourParams, NeighbourTable
+from tugswarm.core.neighbours import Admission, NeighbourParams, NeighbourTable
 
 __all__ = ["CoreTuning", "TugCore"]
 
@@ -211,7 +211,7 @@ class TugCore:
             # The comms-range model needs our position only (not the covariance): a cheaper prediction.
             own = self.own.position_at(t) if self.neighbours.params.comms_range_m is not None else None
             verdict = self.neighbours.receive(t, msg, own)
-            if verdict.counter is not None:
+            if verdict is not Admission.ACCEPTED and verdict.counter is not None:  # (ACCEPTED counts nothing)
                 self.counters.add(verdict.counter, f"neighbour:{verdict.value}")
         elif isinstance(msg, BargePose):
             self._barge_pose(t, msg)
