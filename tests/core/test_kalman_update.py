@@ -105,3 +105,28 @@ def test_small_inverse_raises_what_filterpy_raised(n: int) -> None:
         scipy.linalg.inv(bad)  # what filterpy's update called
     with pytest.raises(np.linalg.LinAlgError):
         small_inverse(np.zeros((n, n)))
+
+
+@pytest.mark.parametrize("select", [slice(0, 4), slice(0, 2), slice(4, 6), slice(4, 5), slice(0, 3)])
+def test_a_selection_update_is_the_update_with_that_H_bit_for_bit(select: slice) -> None:
+    # Track.update's `select` (the own fix, heading, barge pose) takes H's products by slicing: the
+    # same state, covariance, gain and diagnostics as the matrix products, to the last bit, over a run
+    # of predictions and updates (accepted and gated, with an angle among the measured entries).
+    rng = np.random.default_rng(7)
+    m = select.stop - select.start
+    H = np.eye(6)[select]
+    x0, P0 = rng.normal(size=6), _spd(rng, 6, 0.5)
+    a, b = Track(OWN_MODEL, x0, P0, 0.0, PARAMS), Track(OWN_MODEL, x0, P0, 0.0, PARAMS)
+    angles = (4 - select.start,) if select.start <= 4 < select.stop else ()
+    verdicts = set()
+    for k in range(1, 200):
+        z = b.predicted(0.1 * k)[0][select] + rng.normal(scale=0.3 if k % 17 else 30.0, size=m)
+        R = _spd(rng, m, 0.05)
+        va = a.update(0.1 * k, z, H, R, angles=angles, source="s")
+        vb = b.update(0.1 * k, z, H, R, angles=angles, source="s", select=select)
+        assert va is vb
+        verdicts.add(vb)
+        for name in ("x", "P", "y", "S", "SI", "K"):
+            assert np.asarray(getattr(a.ekf, name)).tobytes() == np.asarray(getattr(b.ekf, name)).tobytes(), (k, name)
+        assert a.last_d2 == b.last_d2 and a.t == b.t
+    assert verdicts == {Verdict.ACCEPTED, Verdict.GATED}

@@ -282,7 +282,7 @@ class Track:
             last measurement offered, ``K``, ``x_prior``, ``P_prior`` of the last one accepted.
     """
 
-    __slots__ = ("model", "params", "ekf", "t", "rejects", "last_d2", "_fq", "_lists")
+    __slots__ = ("model", "params", "ekf", "t", "rejects", "last_d2", "_fq")
 
     def __init__(self, model: Model, x0: np.ndarray, P0: np.ndarray, t: float, params: EstimatorParams) -> None:
         self.model = model
@@ -292,8 +292,6 @@ class Track:
         self.rejects: dict[str, int] = {}
         self.last_d2 = 0.0
         self._fq: tuple[float, np.ndarray, np.ndarray] | None = None  # (dt, F, Q) of a linear model, reused
-        # (x, P, x as a list, P as rows) after update_full_cv: its next call reuses the lists while x and P are still those arrays
-        self._lists: tuple[np.ndarray, np.ndarray, list, list] | None = None
         self._set(np.asarray(x0, dtype=float).copy(), _symmetric(np.asarray(P0, dtype=float)))
 
     @property
@@ -461,12 +459,7 @@ class Track:
         if t < self.t:
             return Verdict.OUT_OF_ORDER
         ekf = self.ekf
-        x_arr, P_arr = ekf.x, ekf.P
-        cached = self._lists
-        if cached is not None and cached[0] is x_arr and cached[1] is P_arr:
-            x0, P0 = cached[2], cached[3]  # the lists x and P were made from (below): the same numbers
-        else:
-            x0, P0 = x_arr.tolist(), P_arr.tolist()
+        x0, P0 = ekf.x.tolist(), ekf.P.tolist()
         if reinit is None or _all_finite(x0, P0):  # (= self.finite, on the lists) else corrupted: update restarts it
             gate = gate_threshold(4, self.params.gate_probability)
             out = cv_update(x0, P0, t - self.t, self.params.neighbour_accel_psd, z, r_pos, r_vel, gate)
@@ -476,8 +469,7 @@ class Track:
                     return self._refused(t, reinit, source)
                 self.rejects[source] = 0
                 self.t = max(self.t, t)
-                ekf.x, ekf.P = x_arr, P_arr = np.array(x), np.array(P)
-                self._lists = (x_arr, P_arr, x, P)  # nothing modifies x_arr, P_arr or the lists in place
+                ekf.x, ekf.P = np.array(x), np.array(P)
                 return Verdict.ACCEPTED
         (rxx, rxy, ryy) = r_pos
         R = np.array([[rxx, rxy, 0.0, 0.0], [rxy, ryy, 0.0, 0.0], [0.0, 0.0, r_vel, 0.0], [0.0, 0.0, 0.0, r_vel]])
