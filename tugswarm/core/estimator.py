@@ -7,7 +7,10 @@ measurement vectors, Jacobians and noise, and reads estimates back out as frozen
 - `OwnEstimator`: constant velocity + constant turn rate of heading, from the autopilot's position
   and ground velocity (GLOBAL_POSITION_INT, converted to ENU by the caller) and its heading and
   yaw rate (ATTITUDE). The position noise comes from the receiver's reported accuracy when there
-  is one (GPS_RAW_INT ``h_acc``), otherwise from `EstimatorParams.gps_pos_std_m`.
+  is one (GPS_RAW_INT ``h_acc``), otherwise from `EstimatorParams.gps_pos_std_m`. A refused fix is
+  never restarted from (a jumped GPS must not steer the boat); a heading refused
+  ``reinit_after_rejects`` times in a row restarts the yaw alone (the hull was turned by a force the
+  model has no input for).
 - `BargeEstimator`: rigid-body pose ``(x, y, yaw)``, body velocities and yaw rate, from the barge
   topic (position, yaw, world velocity, yaw rate, covariance). The velocity measurement is
   nonlinear in the state (``v_world = R(yaw) [u, v]``), so this one is a genuine EKF.
