@@ -222,7 +222,7 @@ def _settled_heading(with_rate: bool) -> OwnEstimator:
 
 @pytest.mark.parametrize("with_rate", [True, False])
 def test_a_heading_refused_ten_times_in_a_row_restarts_the_heading_only(with_rate: bool) -> None:
-    # The hull turned by 1 rad at once (a magnet capture, a collision): the gate refuses it at first,
+    # The hull turned by 2.5 rad at once (a collision, a human): the gate refuses it at first,
     # then the heading restarts from the sensor; position and velocity keep their estimate.
     own = _settled_heading(with_rate)
     before = own.estimate(3.0)
@@ -231,15 +231,16 @@ def test_a_heading_refused_ten_times_in_a_row_restarts_the_heading_only(with_rat
     for k in range(1, P.reinit_after_rejects + 1):
         t = 3.0 + 0.1 * k
         own.update_fix(t, np.zeros(2), np.zeros(2))
-        verdicts.append(own.update_heading(t, 1.0, 0.0 if with_rate else None))
+        verdicts.append(own.update_heading(t, 2.5, 0.0 if with_rate else None))
     assert verdicts[:-1] == [Verdict.GATED] * (P.reinit_after_rejects - 1) and verdicts[-1] is Verdict.RESET
     after = own.estimate(4.0)
     assert after is not None
-    assert after.yaw_rad == pytest.approx(1.0, abs=1e-9) and abs(after.yaw_rate_radps) < 0.05
+    assert after.yaw_rad == pytest.approx(2.5, abs=1e-9) and abs(after.yaw_rate_radps) < 0.05
     assert np.allclose(after.position_m, before.position_m, atol=0.01)
     assert np.allclose(after.velocity_mps, 0.0, atol=0.01)
     assert _psd_symmetric(own.track.P)
-    assert own.update_heading(4.1, 1.0, 0.0 if with_rate else None) is Verdict.ACCEPTED  # and tracks from there
+    assert own.update_heading(4.1, 2.5, 0.0 if with_rate else None) is Verdict.ACCEPTED  # and tracks from there
+
 
 
 def test_a_heading_spike_is_refused_and_does_not_restart_the_heading() -> None:
@@ -247,7 +248,7 @@ def test_a_heading_spike_is_refused_and_does_not_restart_the_heading() -> None:
     for k in range(1, 31):  # a spike every third sample: never ten refusals in a row
         t = 3.0 + 0.1 * k
         own.update_fix(t, np.zeros(2), np.zeros(2))
-        verdict = own.update_heading(t, 1.0 if k % 3 == 0 else 0.0, 0.0)
+        verdict = own.update_heading(t, 2.5 if k % 3 == 0 else 0.0, 0.0)
         assert verdict is (Verdict.GATED if k % 3 == 0 else Verdict.ACCEPTED)
     e = own.estimate(6.0)
     assert e is not None and abs(e.yaw_rad) < 0.01
