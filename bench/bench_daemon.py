@@ -116,6 +116,8 @@ def pct(a: np.ndarray, q: float) -> float:
 def write_demo_one_tug(tmp: Path, law: str) -> Path:
     text = (ROOT / "configs" / "demo.toml").read_text()
     text = re.sub(r"^law = .*$", f'law = "{law}"', text, count=1, flags=re.M)
+    if law != "capture":  # the demo's [controller.law_options] are the capture law's: another law runs on its defaults
+        text = re.sub(r"^\[controller\.law_options\][^\[]*", "", text, count=1, flags=re.M)
     udp = free_block(socket.SOCK_DGRAM, 2, 10)
     tcp = free_block(socket.SOCK_STREAM, 4)
     text = re.sub(r"\[sitl\][^\[]*", f"[sitl]\nbase_port = {udp}\nport_stride = 10\n\n", text)
