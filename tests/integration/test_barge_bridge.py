@@ -50,8 +50,12 @@ def test_publishes_the_tracked_barge_stops_when_the_tracker_stops_and_recovers(t
                 elif s.key.endswith("/sitl/truth"):
                     truths.append(payloads.decode("sitl-truth", s.payload))
             time.sleep(0.05)
-        assert 30 <= len(poses) <= 50, len(poses)
+        # The rate from the poses' own stamps (the bridge's clock), not from how many a wall-clock window
+        # caught: a loaded machine delays delivery, not the bridge's 10 Hz.
+        assert len(poses) >= 10, len(poses)
         assert [p.seq for p in poses] == list(range(poses[0].seq, poses[0].seq + len(poses)))
+        rate_hz = (len(poses) - 1) / (poses[-1].t - poses[0].t)
+        assert 7.5 <= rate_hz <= 12.5, rate_hz  # the tolerance the wall-clock window had (30-50 poses in 4 s)
         truth, pose = truths[-1], poses[-1]
         assert math.hypot(pose.x_m - truth.barge_x_m, pose.y_m - truth.barge_y_m) < 0.5
         assert abs(wrap_pi(pose.yaw_rad - truth.barge_yaw_rad)) < 0.1
