@@ -48,7 +48,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as ml  # noqa: E402
 
-from tests.integration.fleet_procs import ENV, free_block  # noqa: E402
+from tests.integration.fleet_procs import ENV, free_block, with_law  # noqa: E402
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
@@ -114,10 +114,7 @@ def pct(a: np.ndarray, q: float) -> float:
 
 
 def write_demo_one_tug(tmp: Path, law: str) -> Path:
-    text = (ROOT / "configs" / "demo.toml").read_text()
-    text = re.sub(r"^law = .*$", f'law = "{law}"', text, count=1, flags=re.M)
-    if law != "capture":  # the demo's [controller.law_options] are the capture law's: another law runs on its defaults
-        text = re.sub(r"^\[controller\.law_options\][^\[]*", "", text, count=1, flags=re.M)
+    text = with_law((ROOT / "configs" / "demo.toml").read_text(), law)
     udp = free_block(socket.SOCK_DGRAM, 2, 10)
     tcp = free_block(socket.SOCK_STREAM, 4)
     text = re.sub(r"\[sitl\][^\[]*", f"[sitl]\nbase_port = {udp}\nport_stride = 10\n\n", text)

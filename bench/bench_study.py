@@ -16,7 +16,6 @@ import time
 from pathlib import Path
 
 from tugswarm.config import load_config
-from tugswarm.core.laws import make_law
 from tugswarm.core.swarm import simulate
 from tugswarm.study import start_positions, swarm_params
 
@@ -38,7 +37,7 @@ def main() -> None:
     args = parser.parse_args()
     cfg = load_config(ROOT / "configs" / "fig6.toml")
     sim = swarm_params(cfg, horizon_s=args.horizon)
-    law = make_law(cfg.controller.law, **cfg.controller.law_options)
+    law = cfg.controller.build_law()
     sizes = [int(x) for x in args.batch_trials.split(",")]
     starts = start_positions(cfg, max(sizes + [args.loop_trials]), cfg.fleet.seed)
     print(f"Fig. 6 study: {starts.shape[1]} robots, horizon {args.horizon} s, dt {sim.dt_s} s, "

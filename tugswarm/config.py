@@ -106,6 +106,14 @@ class ControllerSection:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
 
+    def build_law(self, name: str | None = None) -> Any:
+        """The law ``name`` (default: :attr:`law`) as this section configures it: ``law_options`` belong to
+        :attr:`law` alone, so another law (``tugswarm study --laws``) runs on its defaults."""
+        from tugswarm.core.laws import make_law  # (the law registry imports the core's laws)
+
+        name = self.law if name is None else name
+        return make_law(name, **(self.law_options if name == self.law else {}))
+
 
 @dataclass(frozen=True, slots=True)
 class TugSection:

@@ -70,6 +70,7 @@ __all__ = ["main", "TugDaemon", "TickScheduler", "EXIT_OK", "EXIT_CORE", "EXIT_U
 EXIT_OK, EXIT_CORE, EXIT_USAGE, EXIT_TRANSPORT = 0, 1, 2, 3
 _HOLD_CONFIRM_S = 3.0
 _HOLD_RESEND_S = 0.5
+_HOLD = vh.SetMode(mode=int(vh.RoverMode.HOLD))
 
 
 def _say(who: str, text: str) -> None:
@@ -234,13 +235,10 @@ class TugDaemon:
         if not self._commanded or hb is None or hb.mode != vh.RoverMode.GUIDED:
             mode = "no heartbeat" if hb is None else hb.mode_name
             return f"not commanding HOLD ({mode}, commanded by us: {self._commanded}); the autopilot's guided timeout applies"
-        from tugswarm.codec.mavlink import MavlinkSession
-
-        session = MavlinkSession(vehicle_sysid=self.tug.sysid, link_timeout_s=self.config.timeouts.link_s)
-        hold = vh.SetMode(mode=int(vh.RoverMode.HOLD))
+        session = self._shell_session()
         try:
             for _ in range(3):  # UDP may lose one; the autopilot takes a repeated SetMode as a no-op
-                self._send_logged(clock.now(), session.encode(hold))
+                self._send_logged(clock.now(), session.encode(_HOLD))
         except OSError as err:
             return f"HOLD could not be sent ({err}); the autopilot's guided timeout applies"
         return "commanded HOLD (sent 3 times, not confirmed: the core is not trusted to read the reply)"
@@ -317,10 +315,7 @@ class TugDaemon:
         if not self._commanded and hb.mode != vh.RoverMode.GUIDED:
             _say(self.who, f"{name}: never commanded the vehicle and it is in {hb.mode_name}: left alone")
             return
-        from tugswarm.codec.mavlink import MavlinkSession
-
-        # Our own session (own sequence numbers): the pump's must stay as replay will rebuild it.
-        session = MavlinkSession(vehicle_sysid=self.tug.sysid, link_timeout_s=self.config.timeouts.link_s)
+        session = self._shell_session()
         t = clock.now()
         frames = []
         own = core.own.estimate(t)
@@ -329,13 +324,12 @@ class TugDaemon:
 
             frames.append(session.encode(vh.VelocitySetpoint(vel_east_mps=0.0, vel_north_mps=0.0,
                                                              yaw_ned_rad=yaw_to_compass(own.yaw_rad))))
-        hold = vh.SetMode(mode=int(vh.RoverMode.HOLD))
         deadline, resend = time.monotonic() + _HOLD_CONFIRM_S, -math.inf
         confirmed = False  # by a heartbeat received after our first HOLD (it may already be in HOLD: say so again)
         taken_by: str | None = None  # a mode neither ours nor HOLD, seen while resending: a human's, left alone
         while not confirmed and taken_by is None and time.monotonic() < deadline and not self.stop.forced:
             if time.monotonic() >= resend:
-                frames.append(session.encode(hold))
+                frames.append(session.encode(_HOLD))
                 for frame in frames:
                     self._send_logged(clock.now(), frame)
                 frames, resend = [], time.monotonic() + _HOLD_RESEND_S
@@ -349,6 +343,13 @@ class TugDaemon:
             return
         verdict = "the autopilot reports HOLD" if confirmed else "HOLD not confirmed by a heartbeat"
         _say(self.who, f"{name}: commanded HOLD (phase {core.phase.name.lower()}): {verdict}")
+
+    def _shell_session(self) -> Any:
+        """A MAVLink session of the shell's own for HOLD on the way out (own sequence numbers: the pump's
+        must stay as replay will rebuild it)."""
+        from tugswarm.codec.mavlink import MavlinkSession
+
+        return MavlinkSession(vehicle_sysid=self.tug.sysid, link_timeout_s=self.config.timeouts.link_s)
 
     def _send_logged(self, t: float, frame: bytes) -> None:
         assert self.link is not None

@@ -21,7 +21,6 @@ import numpy as np
 from tugswarm.config import ConfigError, FleetConfig, apply_overrides, load_config
 from tugswarm.core.geometry import Hull
 from tugswarm.core.grasp import optimal_grasp
-from tugswarm.core.laws import make_law
 from tugswarm.core.swarm import SwarmResult, simulate
 from tugswarm.study import PHI_RTOL, start_positions, swarm_params
 
@@ -115,7 +114,7 @@ def summary(name: str, cfg: FleetConfig, result: SwarmResult, starts: np.ndarray
 
 
 def _final_speeds(cfg: FleetConfig, result: SwarmResult) -> np.ndarray:
-    law = make_law(cfg.controller.law, **cfg.controller.law_options)
+    law = cfg.controller.build_law()
     vel = law.velocities(result.final_positions[0], result.attached[0], cfg.hull, cfg.field)
     return np.hypot(vel[:, 0], vel[:, 1])
 
@@ -170,7 +169,7 @@ def run_figure(name: str, cfg: FleetConfig, out: Path, *, horizon_s: float | Non
     """Simulate one figure's scenario, write the figures and ``summary.json`` into ``out``; return the summary."""
     starts = start_positions(cfg, 1, cfg.fleet.seed)
     sim = swarm_params(cfg, horizon_s=horizon_s, record_every=1, record_positions=True)
-    result = simulate(starts, cfg.hull, cfg.field, make_law(cfg.controller.law, **cfg.controller.law_options), sim)
+    result = simulate(starts, cfg.hull, cfg.field, cfg.controller.build_law(), sim)
     q_opt = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin, cfg.field.robot_radius).q
     out.mkdir(parents=True, exist_ok=True)
     data = summary(name, cfg, result, starts, q_opt)

@@ -32,7 +32,7 @@ import numpy as np
 
 from tugswarm.config import ConfigError, FleetConfig, apply_overrides, load_config
 from tugswarm.core.grasp import optimal_grasp
-from tugswarm.core.laws import LAWS, make_law
+from tugswarm.core.laws import LAWS
 from tugswarm.core.swarm import SwarmParams, SwarmResult, random_starts, simulate
 
 __all__ = ["PHI_RTOL", "main", "run_study", "start_positions", "summarise", "swarm_params"]
@@ -164,8 +164,7 @@ def run_study(cfg: FleetConfig, trials: int, seed: int, laws: list[str], *,
     digest = hashlib.sha256(np.ascontiguousarray(starts).tobytes()).hexdigest()[:16]  # same trials for every law
     rows = []
     for name in laws:
-        # the config's [controller.law_options] belong to its own law; other laws run on their defaults
-        law = make_law(name, **(cfg.controller.law_options if name == cfg.controller.law else {}))
+        law = cfg.controller.build_law(name)
         began, cpu = time.perf_counter(), time.process_time()
         result = simulate(starts, cfg.hull, cfg.field, law, sim)
         wall = time.perf_counter() - began

@@ -33,6 +33,15 @@ def _toml_tugs(tugs: list[tuple[str, int, float, float, float]]) -> str:
     return "\n".join(out)
 
 
+def with_law(demo_text: str, law: str) -> str:
+    """``configs/demo.toml``'s text with ``[controller] law`` replaced; its ``[controller.law_options]`` are the
+    capture law's, so another law runs on its defaults (as `ControllerSection.build_law` would choose)."""
+    text = re.sub(r"^law = .*$", f'law = "{law}"', demo_text, count=1, flags=re.M)
+    if law != "capture":
+        text = re.sub(r"^\[controller\.law_options\][^\[]*", "", text, count=1, flags=re.M)
+    return text
+
+
 def write_config(tmp_path: Path, *, tugs: list[tuple[str, int, float, float, float]] | None = None,
                  law: str = "capture", vmax_mps: float | None = None, topology: str = "peer", extra: str = "",
                  name: str = "fleet.toml") -> Path:
@@ -41,9 +50,7 @@ def write_config(tmp_path: Path, *, tugs: list[tuple[str, int, float, float, flo
     n = len(tugs) if tugs is not None else len(re.findall(r"^\[\[tugs\]\]", text, flags=re.M))
     udp = free_block(socket.SOCK_DGRAM, n + 1, 10)
     tcp = free_block(socket.SOCK_STREAM, n + 3)
-    text = re.sub(r"^law = .*$", f'law = "{law}"', text, count=1, flags=re.M)
-    if law != "capture":  # the demo's [controller.law_options] are the capture law's
-        text = re.sub(r"^\[controller\.law_options\][^\[]*", "", text, count=1, flags=re.M)
+    text = with_law(text, law)
     if vmax_mps is not None:
         text = re.sub(r"^vmax_mps = .*$", f"vmax_mps = {vmax_mps}", text, count=1, flags=re.M)
     text, k1 = re.subn(r"\[sitl\][^\[]*", f"[sitl]\nbase_port = {udp}\nport_stride = 10\n\n", text)

@@ -236,28 +236,38 @@ def test_a_restart_writes_the_next_mission_log_and_a_tug_dir_is_accepted_as_log_
     assert names == ["mission-1.mcap", "mission.mcap", "telemetry-1.tlog", "telemetry.tlog"]
 
 
-@pytest.mark.integration
-@pytest.mark.skipif(not hasattr(os, "getpgid"), reason="POSIX")
-def test_a_core_exception_stops_setpoints_and_exits_1_with_the_input_logged(tmp_path) -> None:
-    # A real bug cannot be planted in the core from here, so this runs the daemon's loop in a child
-    # whose core raises on its first tick (the same TugDaemon, pump and recorder).
-    f = Fleet(write_config(tmp_path, tugs=[("tug1", 1, 0.0, 2.6, -90.0)]), tmp_path)
-    code = (
+def _daemon_with_planted_core(f: Fleet, handle_body: str, clock: str = "monotonic") -> str:
+    """A child script running tug1's real TugDaemon (pump, recorder, shell) with its core's ``handle``
+    replaced by ``handle_body`` (the body of ``handle(event)``; it may call ``real_handle(event)``, read
+    ``core`` and count in ``ticks[0]``): a real bug cannot be planted in the core from here."""
+    return (
         "import sys\n"
+        "from pathlib import Path\n"
         "from tugswarm import daemon, loop\n"
         "from tugswarm.config import load_config\n"
         "real = loop.build\n"
         "def build(cfg, tug_id):\n"
         "    core, codecs = real(cfg, tug_id)\n"
+        "    real_handle, ticks = core.handle, [0]\n"
         "    def handle(event):\n"
-        "        if type(event).__name__ == 'Tick':\n"
-        "            raise ZeroDivisionError('planted')\n"
-        "        return []\n"
+        + "".join(f"    {line}\n" for line in handle_body.splitlines()) +
         "    core.handle = handle\n"
         "    return core, codecs\n"
         "loop.build = build\n"
-        f"sys.exit(daemon.TugDaemon(load_config({str(f.config)!r}), 'tug1', log_dir=__import__('pathlib').Path({str(f.run_dir)!r})).run())\n"
+        f"sys.exit(daemon.TugDaemon(load_config({str(f.config)!r}), 'tug1', log_dir=Path({str(f.run_dir)!r}),"
+        f" clock={clock!r}).run())\n"
     )
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(not hasattr(os, "getpgid"), reason="POSIX")
+def test_a_core_exception_stops_setpoints_and_exits_1_with_the_input_logged(tmp_path) -> None:
+    # The daemon's loop in a child whose core raises on its first tick (the same TugDaemon, pump and recorder).
+    f = Fleet(write_config(tmp_path, tugs=[("tug1", 1, 0.0, 2.6, -90.0)]), tmp_path)
+    code = _daemon_with_planted_core(f, (
+        "    if type(event).__name__ == 'Tick':\n"
+        "        raise ZeroDivisionError('planted')\n"
+        "    return []\n"))
     try:
         p = f.spawn("crash", "-c", code)
         assert p.wait(60) == 1
@@ -272,37 +282,20 @@ def test_a_core_exception_stops_setpoints_and_exits_1_with_the_input_logged(tmp_
     assert any(isinstance(r, CoreError) and "planted" in r.error for r in records)
 
 
-
 @pytest.mark.integration
 @pytest.mark.skipif(not hasattr(os, "getpgid"), reason="POSIX")
 def test_a_core_exception_while_approaching_commands_hold_and_exits_1(tmp_path) -> None:
     # The vehicle is GUIDED and ours when the core breaks: the shell stops it (HOLD) instead of letting it
-    # coast to the guided timeout. The core raises on its first tick in the approach, after the real core
-    # has commanded GUIDED and armed (the same TugDaemon, pump and recorder as the daemon's).
+    # coast to the guided timeout. The core raises 20 ticks into the approach, after the real core has
+    # commanded GUIDED and armed.
     f = Fleet(write_config(tmp_path, tugs=[("tug1", 1, 4.5, 4.5, 45.0)]), tmp_path)
-    code = (
-        "import sys\n"
-        "from pathlib import Path\n"
-        "from tugswarm import daemon, loop\n"
-        "from tugswarm.config import load_config\n"
-        "real = loop.build\n"
-        "def build(cfg, tug_id):\n"
-        "    core, codecs = real(cfg, tug_id)\n"
-        "    handle = core.handle\n"
-        "    ticks = [0]\n"
-        "    def broken(event):\n"
-        "        out = handle(event)\n"
-        "        if type(event).__name__ == 'Tick' and core.phase.name == 'APPROACH':\n"
-        "            ticks[0] += 1\n"
-        "            if ticks[0] > 20:\n"
-        "                raise ZeroDivisionError('planted in the approach')\n"
-        "        return out\n"
-        "    core.handle = broken\n"
-        "    return core, codecs\n"
-        "loop.build = build\n"
-        f"sys.exit(daemon.TugDaemon(load_config({str(f.config)!r}), 'tug1', log_dir=Path({str(f.run_dir)!r}),"
-        " clock='sim').run())\n"
-    )
+    code = _daemon_with_planted_core(f, (
+        "    out = real_handle(event)\n"
+        "    if type(event).__name__ == 'Tick' and core.phase.name == 'APPROACH':\n"
+        "        ticks[0] += 1\n"
+        "        if ticks[0] > 20:\n"
+        "            raise ZeroDivisionError('planted in the approach')\n"
+        "    return out\n"), clock="sim")
     gcs = None
     try:
         f.sitl(1.0)

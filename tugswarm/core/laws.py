@@ -259,6 +259,14 @@ NOT_OPTIONS = frozenset({"name", "own_index"})
 robot's identity (its sweep parity), set per tug from its fleet index (``for_robot``), never fleet-wide."""
 
 
+def _factory(name: str) -> Callable[..., ControlLaw]:
+    """The factory registered as ``name``; a ValueError naming ``law`` when there is none."""
+    try:
+        return LAWS[name]
+    except KeyError:
+        raise ValueError(f"law: unknown law {name!r} (known: {', '.join(sorted(LAWS))})") from None
+
+
 def law_options(name: str) -> dict[str, Any]:
     """The keyword options the law ``name`` accepts (``[controller.law_options]``): option -> its type.
 
@@ -268,10 +276,7 @@ def law_options(name: str) -> dict[str, Any]:
     Raises:
         ValueError: naming ``law`` when no law has that name.
     """
-    try:
-        factory = LAWS[name]
-    except KeyError:
-        raise ValueError(f"law: unknown law {name!r} (known: {', '.join(sorted(LAWS))})") from None
+    factory = _factory(name)
     if dataclasses.is_dataclass(factory) and isinstance(factory, type):
         hints = get_type_hints(factory)
         return {f.name: hints[f.name] for f in dataclasses.fields(factory) if f.init and f.name not in NOT_OPTIONS}
@@ -286,11 +291,7 @@ def make_law(name: str, **options: Any) -> ControlLaw:
     Raises:
         ValueError: naming ``law`` when no law has that name.
     """
-    try:
-        factory = LAWS[name]
-    except KeyError:
-        raise ValueError(f"law: unknown law {name!r} (known: {', '.join(sorted(LAWS))})") from None
-    return factory(**options)
+    return _factory(name)(**options)
 
 
 import tugswarm.core.law_capture  # noqa: E402,F401  (registers "capture"; it imports this module's helpers)

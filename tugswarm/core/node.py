@@ -35,7 +35,6 @@ from tugswarm.core.estimator import BargeEstimator, EstimatorParams, OwnEstimato
 from tugswarm.core.events import Event, InputDropped, Liveliness, Received, Tick
 from tugswarm.core.frames import compass_to_yaw, geodetic_to_enu, yaw_to_compass
 from tugswarm.core.health import Condition, Counters, Health, assess, waiting_reason
-from tugswarm.core.laws import make_law
 from tugswarm.core.messages import BargePose, FleetCommand, FleetCommandKind, TugState, TugStatus
 from tugswarm.core.messages import Phase as WirePhase
 from tugswarm.core.modes import CONTROLLING, Phase, Trigger, step
@@ -83,7 +82,7 @@ class TugCore:
         self.config = config
         self.tuning = tuning or CoreTuning()
         self.hull, self.field = config.hull, config.field
-        law = make_law(config.controller.law, **config.controller.law_options)
+        law = config.controller.build_law()
         identify = getattr(law, "for_robot", None)  # a law with per-robot identity (capture: its sweep parity)
         self.law = identify(config.tug_index(tug_id)) if identify is not None else law
         c = config.controller
