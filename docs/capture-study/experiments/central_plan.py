@@ -17,7 +17,7 @@ every start can achieve under the study's own rules, on the study's own starts:
   last leg) ``2 tol`` clear of it (off the capture band). So the spacing floor holds at every step end, as the study checks it;
 * a robot within ``tol`` of the hull (``sd - rho <= tol``) is attached and holds, as in the study.
 
-Prints median [q10, q90] of t_plan / straight-line bound, t_plan / T_lb and t_capture / t_plan where a
+Prints median [q10, q90] of t_plan / straight-line bound, the final q / q* (the study's central optimum), t_plan / T_lb and t_capture / t_plan where a
 ``lower_bound.py --json`` file of the same trials is given; the smallest pair distance over all steps.
 """
 
@@ -35,6 +35,7 @@ import numpy as np
 from tugswarm.config import load_config
 from tugswarm.core.grasp_bound import (geodesic_lengths, ghost_upper_bound, greedy_placement,
                                        inscribed_offset_polygon, offset_curve)
+from tugswarm.core.grasp import max_transfer, optimal_grasp
 from tugswarm.study import start_positions
 
 TURNS = [0.0, 0.0, math.pi / 6, -math.pi / 6, math.pi / 3, -math.pi / 3, math.pi / 2, -math.pi / 2]
@@ -57,8 +58,8 @@ def _free(a: np.ndarray, b: np.ndarray, poly: np.ndarray, nrm: np.ndarray, c: np
 
 
 def plan_trial(cfg, starts: np.ndarray, t_ghost_s: float, horizon_s: float, debug: dict | None = None
-               ) -> tuple[float, float, int]:
-    """(time to grasp or nan, smallest pair distance over the run, hull violations)."""
+               ) -> tuple[float, float, int, float]:
+    """(time to grasp or nan, smallest pair distance over the run, hull violations, final q [m])."""
     hull, rho = cfg.hull, cfg.field.robot_radius
     tol, vmax, dt = cfg.controller.capture_tolerance_m, cfg.kinematic.speed_limit_mps, cfg.kinematic.dt_s
     spacing = cfg.field.dmin - cfg.controller.spacing_tolerance_m + 2 * rho
@@ -72,7 +73,7 @@ def plan_trial(cfg, starts: np.ndarray, t_ghost_s: float, horizon_s: float, debu
         if where is not None:
             break
     else:
-        return math.nan, math.nan, 0
+        return math.nan, math.nan, 0, math.nan
     land = pts[where]
     normal = np.array([hull.closest_boundary_point(p).point for p in land])
     normal = (land - normal) / np.hypot(*(land - normal).T)[:, None]
@@ -136,11 +137,11 @@ def plan_trial(cfg, starts: np.ndarray, t_ghost_s: float, horizon_s: float, debu
         dmin_run = min(dmin_run, float(dd.min()))
         hull_bad += int((hull.signed_distance(pos) - rho < 0).sum())
         if attached.all():
-            return step * dt, dmin_run, hull_bad
+            return step * dt, dmin_run, hull_bad, float(max_transfer(pos, attached))
     if debug is not None:
         debug.update(pos=pos, attached=attached, final=final, land=land, stage=stage,
                      left=[remaining(k, pos[k]) for k in range(n)])
-    return math.nan, dmin_run, hull_bad
+    return math.nan, dmin_run, hull_bad, math.nan
 
 
 def _spread(x: np.ndarray) -> str:
@@ -168,6 +169,7 @@ def main() -> int:
     starts = start_positions(cfg, args.of or args.trials, args.seed)[: args.trials]
     rho, tol, vmax = cfg.field.robot_radius, cfg.controller.capture_tolerance_m, cfg.kinematic.speed_limit_mps
     spacing = cfg.field.dmin - cfg.controller.spacing_tolerance_m + 2 * rho
+    q_opt = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin, rho).q
     load0 = os.getloadavg()
     began = time.process_time()
     rows = []
@@ -175,8 +177,8 @@ def main() -> int:
         straight = float(np.maximum(cfg.hull.distance(s) - rho - tol, 0).max()) / vmax
         ghost = ghost_upper_bound(cfg.hull, s, robot_radius_m=rho, capture_tolerance_m=tol,
                                   centre_spacing_m=spacing, vmax_mps=vmax, lower_s=straight)
-        t, dmin_run, bad = plan_trial(cfg, s, ghost, cfg.kinematic.horizon_s)
-        rows.append({"trial": i, "straight_line_s": straight, "ghost_s": ghost, "t_plan_s": t,
+        t, dmin_run, bad, q = plan_trial(cfg, s, ghost, cfg.kinematic.horizon_s)
+        rows.append({"trial": i, "straight_line_s": straight, "ghost_s": ghost, "t_plan_s": t, "q_ratio": q / q_opt,
                      "min_pair_distance": dmin_run, "hull_violations": bad})
     cpu = time.process_time() - began
     t_plan = np.array([r["t_plan_s"] for r in rows])
@@ -184,6 +186,9 @@ def main() -> int:
     print(f"{cfg.source}: {len(rows)} trials (of a draw of {args.of or args.trials}), seed {args.seed}, spacing floor (centres) {spacing:.3f}")
     print(f"  t_plan/straight     {_spread(t_plan / straight)}   (not grasped in {cfg.kinematic.horizon_s} s: "
           f"{int(np.isnan(t_plan).sum())})")
+    qr = np.array([r["q_ratio"] for r in rows])
+    print(f"  q/q*                {_spread(qr)}   min {np.nanmin(qr) if np.isfinite(qr).any() else math.nan:.3f} "
+          "(the plan places for time, not grasp quality)")
     print(f"  min pair distance   {min(r['min_pair_distance'] for r in rows):.4f}   hull violations "
           f"{sum(r['hull_violations'] for r in rows)}")
     if args.bounds:
