@@ -5,20 +5,29 @@
 Not a controller for the project (it is central and sequential): a witness of what a planner that knows
 every start can achieve under the study's own rules, on the study's own starts:
 
-* landing points: the ghost placement (:func:`tugswarm.core.grasp_bound.ghost_upper_bound`'s greedy
-  witness at its time) on the curve ``C_R`` (``sd - rho = tol``, then 1 um in), pairwise ``>= L + 1e-5``;
-* paths: shortest round a polygon containing the hull grown by ``rho + 2 tol`` to a staging point ``2 tol``
-  out along the landing point's normal, then straight in (so no robot attaches on the way round);
+* landing points: ``ghost``, the ghost placement
+  (:func:`tugswarm.core.grasp_bound.ghost_upper_bound`'s greedy witness at its time) on the curve ``C_R``
+  (``sd - rho = tol``), pairwise ``>= L + 1e-5``; or ``optimum``, the study's central optimum ``q*``
+  (:func:`tugswarm.core.grasp.optimal_grasp`) moved out to ``C_R``, assigned by bottleneck matching on the
+  path lengths; either then 1 um in (attached despite rounding);
+* paths: shortest round a polygon containing the hull grown by ``rho + 2 tol`` (lane ``near``) or by
+  ``rho + tol + 1.05 L`` (lane ``out``: outside the attached robots) to a staging point just beyond it on
+  the landing point's normal, then straight in (robots starting inside the lane go straight to the staging
+  point when that clears the hull grown by ``rho + 2 tol``, else straight out to the lane);
 * every step of ``dt`` (the scenario's), robots in order of least slack (longest path left first) each take
   the first move of: ``vmax dt`` along the path, half of it, that direction turned by +-30, +-60, +-90
   degrees, none; a move is allowed only if it keeps the robot ``>= L`` (centre distance, the study's
   spacing floor) from every other robot's *current* position, outside the grown hull, inside the
-  workspace wall, and (before the
-  last leg) ``2 tol`` clear of it (off the capture band). So the spacing floor holds at every step end, as the study checks it;
+  workspace wall, and (before the last leg) ``2 tol`` clear of it (off the capture band). So the spacing
+  floor holds at every step end, as the study checks it;
 * a robot within ``tol`` of the hull (``sd - rho <= tol``) is attached and holds, as in the study.
 
-Prints median [q10, q90] of t_plan / straight-line bound, the final q / q* (the study's central optimum), t_plan / T_lb and t_capture / t_plan where a
-``lower_bound.py --json`` file of the same trials is given; the smallest pair distance over all steps.
+Each trial is planned four ways (landing ghost / optimum x lane near / out); every one is a valid plan, so
+the best of them is the witness. Prints, per way and for the best of all and the best landing on q*,
+median [q10, q90] of t_plan / straight-line bound, trials not grasped within the horizon (the greedy
+rule deadlocked: not a proof of anything), the final q / q* (the study's central optimum); the smallest
+pair distance over every step of every plan; and against a ``lower_bound.py --json`` file of the same
+trials, t_capture / t_plan.
 """
 
 from __future__ import annotations
@@ -57,32 +66,81 @@ def _free(a: np.ndarray, b: np.ndarray, poly: np.ndarray, nrm: np.ndarray, c: np
     return bool((cross >= -1e-12).all() or (cross <= 1e-12).all())
 
 
-def plan_trial(cfg, starts: np.ndarray, t_ghost_s: float, horizon_s: float, debug: dict | None = None
-               ) -> tuple[float, float, int, float]:
-    """(time to grasp or nan, smallest pair distance over the run, hull violations, final q [m])."""
+def _ghost_landing(cfg, starts: np.ndarray, t_ghost_s: float) -> np.ndarray | None:
+    """(N, 2) landing points on C_R, one per robot in start order: the ghost placement's greedy witness."""
     hull, rho = cfg.hull, cfg.field.robot_radius
-    tol, vmax, dt = cfg.controller.capture_tolerance_m, cfg.kinematic.speed_limit_mps, cfg.kinematic.dt_s
+    tol, vmax = cfg.controller.capture_tolerance_m, cfg.kinematic.speed_limit_mps
     spacing = cfg.field.dmin - cfg.controller.spacing_tolerance_m + 2 * rho
-    n = len(starts)
-    wall = cfg.field.workspace_radius
     pts, _, _ = offset_curve(hull, rho + tol, 5e-3)
     lim = inscribed_offset_polygon(hull, rho, 8, circumscribed=True)
     g = np.stack([geodesic_lengths(x, pts, lim) for x in starts]) + 2e-9
     for factor in (1.0, 1.002, 1.01, 1.05):  # the 1e-5 extra spacing can need a hair more time
         where = greedy_placement(g <= vmax * t_ghost_s * factor, pts, spacing + 1e-5)
         if where is not None:
-            break
-    else:
+            return pts[where]
+    return None
+
+
+def _optimum_landing(cfg, starts: np.ndarray, optimum: np.ndarray) -> np.ndarray:
+    """The central optimum's contact points (grasp.optimal_grasp, centres at ``rho``) moved out to C_R (which
+    keeps their spacing: the outer-point lemma with equal heights), assigned to the robots by bottleneck
+    matching on the hull-avoiding path length (smallest possible longest path)."""
+    from scipy.optimize import linear_sum_assignment
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import maximum_bipartite_matching
+
+    hull, rho, tol = cfg.hull, cfg.field.robot_radius, cfg.controller.capture_tolerance_m
+    near = [hull.closest_boundary_point(p) for p in optimum]
+    foot = np.array([b.point for b in near])
+    nrm = optimum - foot
+    size = np.hypot(*nrm.T)
+    on = size < 1e-9  # rho = 0: the optimum is on the hull (often at a vertex): its own normal (the bisector)
+    nrm[on] = np.array([b.normal for b in near])[on]
+    nrm[~on] /= size[~on, None]
+    pts = foot + (rho + tol) * nrm
+    lim = inscribed_offset_polygon(hull, rho, 8, circumscribed=True)
+    g = np.stack([geodesic_lengths(x, pts, lim) for x in starts])  # (robots, points)
+    values = np.unique(g)
+    lo, hi = 0, len(values) - 1
+    while lo < hi:  # the smallest threshold with a perfect matching
+        mid = (lo + hi) // 2
+        match = maximum_bipartite_matching(csr_matrix(g <= values[mid]), perm_type="column")
+        lo, hi = (mid + 1, hi) if (match < 0).any() else (lo, mid)
+    # among bottleneck-optimal matchings, the one with the least total path (fewer crossings)
+    cost = np.where(g <= values[lo], g, 1e6)
+    rows, cols = linear_sum_assignment(cost)
+    out = np.empty_like(pts)
+    out[rows] = pts[cols]
+    return out
+
+
+def plan_trial(cfg, starts: np.ndarray, land: np.ndarray | None, horizon_s: float, lane_out: bool = True,
+               debug: dict | None = None) -> tuple[float, float, int, float]:
+    """(time to grasp or nan, smallest pair distance over the run, hull violations, final q [m]) of the plan
+    that lands robot ``k`` at ``land[k]`` (on C_R)."""
+    if land is None:
         return math.nan, math.nan, 0, math.nan
-    land = pts[where]
+    hull, rho = cfg.hull, cfg.field.robot_radius
+    tol, vmax, dt = cfg.controller.capture_tolerance_m, cfg.kinematic.speed_limit_mps, cfg.kinematic.dt_s
+    spacing = cfg.field.dmin - cfg.controller.spacing_tolerance_m + 2 * rho
+    n = len(starts)
+    wall = cfg.field.workspace_radius
     normal = np.array([hull.closest_boundary_point(p).point for p in land])
     normal = (land - normal) / np.hypot(*(land - normal).T)[:, None]
     land = land - 1e-6 * normal  # a hair inside the band: attached despite rounding (spacing kept 1e-5 extra)
-    stage = land + 2 * tol * normal
-    poly = inscribed_offset_polygon(hull, rho + 2 * tol, 8, circumscribed=True)
-    edge = np.roll(poly, -1, axis=0) - poly
-    nrm = np.column_stack((edge[:, 1], -edge[:, 0])) / np.hypot(*edge.T)[:, None]
-    cc = (poly * nrm).sum(axis=1)
+    # the lane: round a polygon containing the hull grown by rho + tol + 1.05 L, so a robot in transit passes
+    # outside the attached ones (1-Lipschitz distance: >= 1.05 L from any of them); then straight in
+    lane = tol + 1.05 * spacing if lane_out else 2 * tol
+    stage = land + (lane + 0.01 - tol) * normal
+
+    def polygon(offset: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        q = inscribed_offset_polygon(hull, offset, 8, circumscribed=True)
+        e = np.roll(q, -1, axis=0) - q
+        nn = np.column_stack((e[:, 1], -e[:, 0])) / np.hypot(*e.T)[:, None]
+        return q, nn, (q * nn).sum(axis=1)
+
+    poly, nrm, cc = polygon(rho + lane)
+    inner = polygon(rho + 2 * tol)
     to_stage = [geodesic_lengths(stage[k], poly, poly) for k in range(n)]  # (K,) from each vertex
     pos = starts.astype(float).copy()
     attached = np.zeros(n, dtype=bool)
@@ -94,7 +152,12 @@ def plan_trial(cfg, starts: np.ndarray, t_ghost_s: float, horizon_s: float, debu
         if final[k]:
             return float(np.hypot(*(land[k] - p))), land[k]
         if _free(p, stage[k], poly, nrm, cc):
-            return float(np.hypot(*(stage[k] - p))) + 2 * tol, stage[k]
+            return float(np.hypot(*(stage[k] - p))) + lane, stage[k]
+        if (nrm @ p - cc < 0).all():  # inside the lane: straight to the stage if clear, else out to the lane
+            if _free(p, stage[k], *inner):
+                return float(np.hypot(*(stage[k] - p))) + lane, stage[k]
+            q = np.array(hull.closest_boundary_point(p).point)
+            return math.inf, p + (p - q) / max(float(np.hypot(*(p - q))), 1e-12)
         vis = (nrm @ p - cc >= -1e-12)
         vis = vis | np.roll(vis, 1)
         gap = np.hypot(*(poly - p).T)
@@ -102,8 +165,8 @@ def plan_trial(cfg, starts: np.ndarray, t_ghost_s: float, horizon_s: float, debu
         j = int(np.argmin(via))
         if not np.isfinite(via[j]):  # in a sliver of the polygon's corner: to the nearest other vertex
             j = int(np.argmin(np.where(gap > 1e-9, gap, np.inf)))
-            return float(gap[j] + to_stage[k][j]) + 2 * tol, poly[j]
-        return float(via[j]) + 2 * tol, poly[j]
+            return float(gap[j] + to_stage[k][j]) + lane, poly[j]
+        return float(via[j]) + lane, poly[j]
 
     steps = int(math.ceil(horizon_s / dt))
     for step in range(1, steps + 1):
@@ -169,7 +232,7 @@ def main() -> int:
     starts = start_positions(cfg, args.of or args.trials, args.seed)[: args.trials]
     rho, tol, vmax = cfg.field.robot_radius, cfg.controller.capture_tolerance_m, cfg.kinematic.speed_limit_mps
     spacing = cfg.field.dmin - cfg.controller.spacing_tolerance_m + 2 * rho
-    q_opt = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin, rho).q
+    optimum = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin, rho)
     load0 = os.getloadavg()
     began = time.process_time()
     rows = []
@@ -177,26 +240,47 @@ def main() -> int:
         straight = float(np.maximum(cfg.hull.distance(s) - rho - tol, 0).max()) / vmax
         ghost = ghost_upper_bound(cfg.hull, s, robot_radius_m=rho, capture_tolerance_m=tol,
                                   centre_spacing_m=spacing, vmax_mps=vmax, lower_s=straight)
-        t, dmin_run, bad, q = plan_trial(cfg, s, ghost, cfg.kinematic.horizon_s)
-        rows.append({"trial": i, "straight_line_s": straight, "ghost_s": ghost, "t_plan_s": t, "q_ratio": q / q_opt,
-                     "min_pair_distance": dmin_run, "hull_violations": bad})
+        row = {"trial": i, "straight_line_s": straight, "ghost_s": ghost}
+        for landing, land in (("ghost", _ghost_landing(cfg, s, ghost)),
+                              ("optimum", _optimum_landing(cfg, s, optimum.positions))):
+            for lane in ("near", "out"):
+                t, dmin_run, bad, q = plan_trial(cfg, s, land, cfg.kinematic.horizon_s, lane_out=lane == "out")
+                row[f"{landing}/{lane}"] = {"t_s": t, "q_ratio": q / optimum.q, "min_pair_distance": dmin_run,
+                                            "hull_violations": bad}
+        rows.append(row)
     cpu = time.process_time() - began
-    t_plan = np.array([r["t_plan_s"] for r in rows])
+    combos = [k for k in rows[0] if "/" in k]
     straight = np.array([r["straight_line_s"] for r in rows])
-    print(f"{cfg.source}: {len(rows)} trials (of a draw of {args.of or args.trials}), seed {args.seed}, spacing floor (centres) {spacing:.3f}")
-    print(f"  t_plan/straight     {_spread(t_plan / straight)}   (not grasped in {cfg.kinematic.horizon_s} s: "
-          f"{int(np.isnan(t_plan).sum())})")
-    qr = np.array([r["q_ratio"] for r in rows])
-    print(f"  q/q*                {_spread(qr)}   min {np.nanmin(qr) if np.isfinite(qr).any() else math.nan:.3f} "
-          "(the plan places for time, not grasp quality)")
-    print(f"  min pair distance   {min(r['min_pair_distance'] for r in rows):.4f}   hull violations "
-          f"{sum(r['hull_violations'] for r in rows)}")
+
+    def best(keys: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        t = np.array([[r[k]["t_s"] for k in keys] for r in rows])
+        q = np.array([[r[k]["q_ratio"] for k in keys] for r in rows])
+        pick = np.argmin(np.where(np.isnan(t), np.inf, t), axis=1)
+        tt, qq = t[np.arange(len(rows)), pick], q[np.arange(len(rows)), pick]
+        return tt, qq
+
+    print(f"{cfg.source}: {len(rows)} trials (of a draw of {args.of or args.trials}), seed {args.seed}, "
+          f"spacing floor (centres) {spacing:.3f}")
+    for k in combos:
+        t = np.array([r[k]["t_s"] for r in rows])
+        q = np.array([r[k]["q_ratio"] for r in rows])
+        print(f"  {k:15s} t/straight {_spread(t / straight):20s} not grasped {int(np.isnan(t).sum()):3d}   "
+              f"q/q* {_spread(q)}")
+    t_any, q_any = best(combos)
+    t_q, q_q = best([k for k in combos if k.startswith("optimum")])
+    print(f"  best of all       t/straight {_spread(t_any / straight):20s} not grasped {int(np.isnan(t_any).sum()):3d}   "
+          f"q/q* {_spread(q_any)}")
+    print(f"  best on q*        t/straight {_spread(t_q / straight):20s} not grasped {int(np.isnan(t_q).sum()):3d}   "
+          f"q/q* {_spread(q_q)}")
+    dmins = [r[k]["min_pair_distance"] for r in rows for k in combos if np.isfinite(r[k]["min_pair_distance"])]
+    print(f"  min pair distance over every plan {min(dmins):.4f} (floor {spacing:.3f}); hull violations "
+          f"{sum(r[k]['hull_violations'] for r in rows for k in combos)}")
     if args.bounds:
         b = [json.loads(x) for x in args.bounds.read_text().splitlines()][: len(rows)]
         t_lb = np.array([r["t_lb_s"] for r in b])
         t_cap = np.array([np.nan if r["t_capture_s"] is None else r["t_capture_s"] for r in b])
-        print(f"  t_plan/T_lb         {_spread(t_plan / t_lb)}")
-        print(f"  t_capture/t_plan    {_spread(t_cap / t_plan)}")
+        print(f"  t_capture/straight {_spread(t_cap / straight)}; best-of-all/T_lb {_spread(t_any / t_lb)}; "
+              f"t_capture/best-of-all {_spread(t_cap / t_any)}; t_capture/best-on-q* {_spread(t_cap / t_q)}")
     print(f"  cpu {cpu:.1f} s; load {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} at start, "
           f"{os.getloadavg()[0]:.2f} at end")
     if args.json:
