@@ -278,3 +278,73 @@ def test_compute_applies_both_hull_limits() -> None:
     assert closing <= CAP_AT_5CM + 1e-9
     assert abs(math.remainder(out.yaw_rad - own.yaw_rad, math.tau)) <= DOCK.hull_heading_step_rad + (
         math.pi - DOCK.hull_heading_step_rad) * 0.05 / DOCK.hull_turn_clearance_m + 1e-9
+
+
+# The contact push (module doc, 7): the disc touches, the capture law has nothing left to do, the magnet is on the bow.
+CAPTURE = make_law("capture", corner_steer=False)  # the demo's option for boats
+TOP_LEFT = (-1.0, 0.35)
+BESIDE_TOP_LEFT = (-0.98, 0.35 + 0.25)  # disc touching the long side 2 cm from the vertex: within the law's landing band
+OFF_TOP_LEFT = (-1.0 - 0.25 / math.sqrt(2), 0.35 + 0.25 / math.sqrt(2))  # disc touching the vertex, diagonally
+
+
+class _Still:
+    """A batched law that leaves every robot where it is (the law interface)."""
+
+    name = "still"
+
+    def velocities(self, positions, attached, hull, params, groups=None):  # noqa: ANN001, ANN201
+        return np.zeros((len(positions), 2))
+
+
+def _at_rest_at_the_hull(x: float, y: float, yaw: float, barge: BargeEstimate | None = None):  # noqa: ANN202
+    return compute(_moving(x, y, yaw), barge or _barge(), np.zeros((0, 2)), HULL, FIELD, CAPTURE, DOCK)
+
+
+def test_a_tug_the_law_leaves_at_the_hull_side_on_turns_its_bow_in_before_it_moves() -> None:
+    out = _at_rest_at_the_hull(*BESIDE_TOP_LEFT, yaw=0.0)
+    assert out.valid
+    assert out.speed_mps == 0.0
+    assert out.yaw_rad == pytest.approx(-math.pi / 2)  # into the long side (outward normal +y)
+
+
+def test_with_its_bow_to_the_hull_it_creeps_in_at_dock_speed() -> None:
+    out = _at_rest_at_the_hull(*BESIDE_TOP_LEFT, yaw=-math.pi / 2 + 0.05)
+    assert out.speed_mps == pytest.approx(DOCK.dock_speed_mps)
+    assert out.yaw_rad == pytest.approx(-math.pi / 2)
+    assert out.velocity_mps[1] < 0.0 and out.velocity_mps[1] >= -DOCK.dock_speed_mps - 1e-12
+
+
+def test_at_a_vertex_the_bow_is_turned_to_the_vertex_itself() -> None:
+    out = _at_rest_at_the_hull(*OFF_TOP_LEFT, yaw=math.pi / 2)
+    assert out.speed_mps == 0.0
+    assert out.yaw_rad == pytest.approx(-math.pi / 4)  # from the disc's centre towards (-1, 0.35)
+
+
+def test_the_push_turns_with_the_barge() -> None:
+    yaw_b, b = 0.7, np.array([3.0, -2.0])
+    where = _rot(yaw_b) @ np.array(BESIDE_TOP_LEFT) + b
+    out = _at_rest_at_the_hull(*where, yaw=0.0, barge=_barge(*b, yaw=yaw_b))
+    assert out.speed_mps == 0.0
+    assert math.remainder(out.yaw_rad - (yaw_b - math.pi / 2), math.tau) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_no_push_while_the_law_still_moves_the_tug_or_away_from_the_hull() -> None:
+    # Mid-edge the capture law still ascends towards a vertex: the law's heading, along the hull, is kept.
+    sliding = _at_rest_at_the_hull(0.3, 0.35 + 0.25, yaw=0.0)
+    assert abs(math.remainder(sliding.yaw_rad, math.pi)) < 0.5 and sliding.speed_mps > DOCK.dock_speed_mps
+    # A law at rest 5 cm off the hull: beyond the push's 3 cm band the boat stays as it is; within it, it turns in.
+    still = _Still()
+    for clearance, pushed in ((0.05, False), (0.02, True)):
+        out = compute(_moving(-0.98, 0.35 + 0.25 + clearance, 0.0), _barge(), np.zeros((0, 2)), HULL, FIELD, still, DOCK)
+        assert out.speed_mps == 0.0
+        assert out.yaw_rad == pytest.approx(-math.pi / 2 if pushed else 0.0)
+    off = ControlParams(vmax_mps=0.3, approach_decel_mps2=0.025, dock_speed_mps=0.05, contact_push_clearance_m=None)
+    side_on = compute(_moving(*BESIDE_TOP_LEFT, 0.0), _barge(), np.zeros((0, 2)), HULL, FIELD, CAPTURE, off)
+    assert side_on.yaw_rad == pytest.approx(0.0)  # without the push: the law's near-zero velocity keeps the heading
+
+
+def test_contact_push_parameters_are_checked() -> None:
+    with pytest.raises(ValueError, match="contact_push_clearance_m"):
+        ControlParams(vmax_mps=0.3, contact_push_clearance_m=math.nan)
+    with pytest.raises(ValueError, match="contact_push_heading_tolerance_rad"):
+        ControlParams(vmax_mps=0.3, contact_push_heading_tolerance_rad=0.0)

@@ -56,6 +56,19 @@ The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b`
      so a turn cannot touch the barge while the disc is clear (in a live run the limit made a tug
      beside a corner turn at 0.07 rad/s).
 
+7. At the hull the boat, not the law, finishes the docking. A law that has (almost) nothing left to
+   do at contact, ``|u| < heading_hold_speed`` with the disc's clearance within
+   ``contact_push_clearance_m``, leaves a boat wherever its *disc* touched: the magnet is on the bow,
+   and a boat lying side-on beside a vertex, or a few degrees off the normal, touches with its disc
+   but not its bow (the capture law's nominal there is ``-e n``: outwards once the disc overlaps, so
+   the boat drifted off and circled back, 41-62 s instead of 20 s in 7 of 20 live demo runs). So
+   there the tug turns its bow to the hull (towards its closest point, ``-n``: at a vertex, the
+   vertex itself), in place while its heading is more than ``contact_push_heading_tolerance_rad``
+   off, then creeps in at ``dock_speed`` (below the magnet's capture speed; the docking cap of 6
+   still applies) until the attachment sensor, or the capture tolerance, ends the approach. The
+   landing point is the law's (it is where the disc touched, within the clearance band); the push
+   only makes the magnet catch there.
+
    In 12 in-memory SITL runs of three tugs (tests/helpers.SitlPair, starts jittered by 0.3 m and
    20 deg, 0.1 s neighbour latency) they brought the worst bow approach speed at the hull from
    0.160/0.179 m/s (vmax 0.2/0.3) to 0.112/0.103, and the time for all three to attach from a
@@ -98,6 +111,7 @@ __all__ = [
     "delivered_approach_limit",
     "limit_turn_near_hull",
     "field_velocity",
+    "contact_push",
     "boat_command",
     "compute",
 ]
@@ -126,6 +140,11 @@ class ControlParams:
     """Largest heading change commanded at contact (module doc, 6); None = no limit [rad]."""
     hull_turn_clearance_m: float = 0.3
     """Clearance beyond which headings are not limited; the step grows linearly to pi there [m]."""
+    contact_push_clearance_m: float | None = 0.03
+    """Disc clearance within which a tug the law leaves (almost) still turns its bow to the hull and creeps in
+    (module doc, 7) [m]; None = off."""
+    contact_push_heading_tolerance_rad: float = 0.1
+    """The contact push turns in place until its heading is within this of the way into the hull [rad]."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.vmax_mps) and self.vmax_mps > 0):
@@ -140,6 +159,11 @@ class ControlParams:
             raise ValueError(f"hull_heading_step_rad: must be in (0, pi] or None, got {self.hull_heading_step_rad!r}")
         if not (math.isfinite(self.hull_turn_clearance_m) and self.hull_turn_clearance_m > 0):
             raise ValueError(f"hull_turn_clearance_m: must be > 0, got {self.hull_turn_clearance_m!r}")
+        if self.contact_push_clearance_m is not None and not math.isfinite(self.contact_push_clearance_m):
+            raise ValueError(f"contact_push_clearance_m: must be finite or None, got {self.contact_push_clearance_m!r}")
+        if not (0 < self.contact_push_heading_tolerance_rad <= math.pi):
+            raise ValueError(
+                f"contact_push_heading_tolerance_rad: must be in (0, pi], got {self.contact_push_heading_tolerance_rad!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -205,13 +229,15 @@ def _field_velocity(
     law: ControlLaw,
     params: ControlParams,
     neighbours_attached: np.ndarray | None,
-) -> tuple[np.ndarray, float, np.ndarray, BoundaryPoint]:
-    # `field_velocity`, plus the hull projection of the tug (compute's clearance reuses it).
+) -> tuple[np.ndarray, float, np.ndarray, BoundaryPoint, float]:
+    # `field_velocity`, plus the hull projection of the tug (compute's clearance reuses it) and the
+    # law's own speed relative to the barge (compute's contact push asks whether the law is done).
     r_i = np.array(_body_points(own_position_m, barge)[0])
     r_n = np.array(_body_points(neighbours_m, barge)) if len(neighbours_m) else np.zeros((0, 2))
     u, phi = law_velocity(law, r_i, r_n, hull, field, neighbours_attached)
     bp = hull.closest_boundary_point(r_i)
     ux, uy = docking_limit(u, r_i, hull, field.robot_radius, params, bp).tolist()
+    law_speed = math.hypot(ux, uy)
     c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
     vx, vy = c * ux - s * uy, s * ux + c * uy  # rotate(u, psi_b), on floats
     if params.barge_feedforward:
@@ -222,7 +248,7 @@ def _field_velocity(
     if speed > params.vmax_mps:
         scale = params.vmax_mps / speed
         vx, vy = vx * scale, vy * scale
-    return np.array([vx, vy]), phi, r_i, bp
+    return np.array([vx, vy]), phi, r_i, bp, law_speed
 
 
 def field_velocity(
@@ -236,7 +262,7 @@ def field_velocity(
     neighbours_attached: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float, np.ndarray]:
     """The limited world-frame field velocity, the potential, and the tug's body-frame position."""
-    v, phi, r_i, _ = _field_velocity(own_position_m, neighbours_m, barge, hull, field, law, params, neighbours_attached)
+    v, phi, r_i, _, _ = _field_velocity(own_position_m, neighbours_m, barge, hull, field, law, params, neighbours_attached)
     return v, phi, r_i
 
 
@@ -310,6 +336,21 @@ def limit_turn_near_hull(yaw_cmd_rad: float, current_yaw_rad: float, clearance_m
     return math.remainder(current_yaw_rad + math.copysign(step, error), math.tau)
 
 
+def contact_push(
+    law_speed_mps: float, boundary: BoundaryPoint, clearance_m: float, current_yaw_rad: float, barge: BargeEstimate,
+    params: ControlParams,
+) -> tuple[float, float] | None:
+    """``(forward speed, heading)`` that finishes a docking the law has left to the boat, or None (module doc, 7)."""
+    band = params.contact_push_clearance_m
+    if band is None or clearance_m > band or law_speed_mps >= params.heading_hold_speed_mps:
+        return None
+    nx, ny = boundary.normal
+    c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
+    into_hull = math.atan2(-(s * nx + c * ny), -(c * nx - s * ny))
+    aligned = abs(math.remainder(into_hull - current_yaw_rad, math.tau)) <= params.contact_push_heading_tolerance_rad
+    return (params.dock_speed_mps if aligned else 0.0), into_hull
+
+
 def boat_command(v: np.ndarray, current_yaw_rad: float, params: ControlParams) -> tuple[float, float]:
     """``(forward speed, heading as ENU yaw)`` for field velocity ``v`` (module doc, step 5)."""
     vx, vy = float(v[0]), float(v[1])
@@ -342,9 +383,11 @@ def compute(
         zero = np.zeros(2)
         return ControlOutput(velocity_mps=zero, speed_mps=0.0, yaw_rad=0.0, field_velocity_mps=zero, phi=math.nan,
                              body_position_m=zero, clearance_m=math.nan, neighbours_used=len(neighbours_m), valid=False)
-    v, phi, r_i, bp = _field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params, neighbours_attached)
-    speed, yaw = boat_command(v, own.yaw_rad, params)
+    v, phi, r_i, bp, law_speed = _field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params,
+                                                  neighbours_attached)
     clearance = bp.signed_distance - field.robot_radius  # = hull.signed_distance(r_i): the same projection
+    pushed = contact_push(law_speed, bp, clearance, own.yaw_rad, barge, params)
+    speed, yaw = boat_command(v, own.yaw_rad, params) if pushed is None else pushed
     speed = delivered_approach_limit(speed, own, field.robot_radius, bp, clearance, barge, params)
     if speed > 0.0:  # turning in place cannot touch the barge: the hull outline lies inside the disc
         yaw = limit_turn_near_hull(yaw, own.yaw_rad, clearance, params)
