@@ -348,3 +348,14 @@ def test_contact_push_parameters_are_checked() -> None:
         ControlParams(vmax_mps=0.3, contact_push_clearance_m=math.nan)
     with pytest.raises(ValueError, match="contact_push_heading_tolerance_rad"):
         ControlParams(vmax_mps=0.3, contact_push_heading_tolerance_rad=0.0)
+
+
+def test_once_the_disc_overlaps_the_hull_the_laws_backing_out_does_not_stop_the_push() -> None:
+    # 2 cm of the disc over the long side: the capture law's nominal is outwards (-e n, 3 gain x 2 cm = 0.06 m/s),
+    # a boat obeying it, side-on, backs off and turns round; the push turns the bow in instead.
+    inside = _at_rest_at_the_hull(BESIDE_TOP_LEFT[0], BESIDE_TOP_LEFT[1] - 0.02, yaw=0.0)
+    assert inside.clearance_m < 0.0
+    assert inside.speed_mps == 0.0 and inside.yaw_rad == pytest.approx(-math.pi / 2)
+    assert compute(_moving(BESIDE_TOP_LEFT[0], BESIDE_TOP_LEFT[1] - 0.02, 0.0), _barge(), np.zeros((0, 2)), HULL, FIELD,
+                   CAPTURE, ControlParams(vmax_mps=0.3, approach_decel_mps2=0.025, dock_speed_mps=0.05,
+                                          contact_push_clearance_m=None)).yaw_rad == pytest.approx(math.pi / 2)

@@ -56,8 +56,14 @@ The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b`
      so a turn cannot touch the barge while the disc is clear (in a live run the limit made a tug
      beside a corner turn at 0.07 rad/s).
 
+   In 12 in-memory SITL runs of three tugs (tests/helpers.SitlPair, starts jittered by 0.3 m and
+   20 deg, 0.1 s neighbour latency) they brought the worst bow approach speed at the hull from
+   0.160/0.179 m/s (vmax 0.2/0.3) to 0.112/0.103, and the time for all three to attach from a
+   median of 28/17 s (max 47/53) to 20/18 s (max 21/19).
+
 7. At the hull the boat, not the law, finishes the docking. A law that has (almost) nothing left to
-   do at contact, ``|u| < heading_hold_speed`` with the disc's clearance within
+   do at contact (it moves the tug along the hull, and away from it, slower than
+   ``heading_hold_speed``; `contact_push`), with the disc's clearance within
    ``contact_push_clearance_m``, leaves a boat wherever its *disc* touched: the magnet is on the bow,
    and a boat lying side-on beside a vertex, or a few degrees off the normal, touches with its disc
    but not its bow (the capture law's nominal there is ``-e n``: outwards once the disc overlaps, so
@@ -68,11 +74,6 @@ The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b`
    still applies) until the attachment sensor, or the capture tolerance, ends the approach. The
    landing point is the law's (it is where the disc touched, within the clearance band); the push
    only makes the magnet catch there.
-
-   In 12 in-memory SITL runs of three tugs (tests/helpers.SitlPair, starts jittered by 0.3 m and
-   20 deg, 0.1 s neighbour latency) they brought the worst bow approach speed at the hull from
-   0.160/0.179 m/s (vmax 0.2/0.3) to 0.112/0.103, and the time for all three to attach from a
-   median of 28/17 s (max 47/53) to 20/18 s (max 21/19).
 
 How it is put on the wire (``VelocitySetpoint``): Rover's velocity + yaw target (type_mask 2535)
 *reverses* (speed negated) whenever the north component ``vx`` is negative, whatever the frame
@@ -229,15 +230,14 @@ def _field_velocity(
     law: ControlLaw,
     params: ControlParams,
     neighbours_attached: np.ndarray | None,
-) -> tuple[np.ndarray, float, np.ndarray, BoundaryPoint, float]:
+) -> tuple[np.ndarray, float, np.ndarray, BoundaryPoint, tuple[float, float]]:
     # `field_velocity`, plus the hull projection of the tug (compute's clearance reuses it) and the
-    # law's own speed relative to the barge (compute's contact push asks whether the law is done).
+    # law's own velocity in the barge frame (compute's contact push asks whether the law is done).
     r_i = np.array(_body_points(own_position_m, barge)[0])
     r_n = np.array(_body_points(neighbours_m, barge)) if len(neighbours_m) else np.zeros((0, 2))
     u, phi = law_velocity(law, r_i, r_n, hull, field, neighbours_attached)
     bp = hull.closest_boundary_point(r_i)
     ux, uy = docking_limit(u, r_i, hull, field.robot_radius, params, bp).tolist()
-    law_speed = math.hypot(ux, uy)
     c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
     vx, vy = c * ux - s * uy, s * ux + c * uy  # rotate(u, psi_b), on floats
     if params.barge_feedforward:
@@ -248,7 +248,7 @@ def _field_velocity(
     if speed > params.vmax_mps:
         scale = params.vmax_mps / speed
         vx, vy = vx * scale, vy * scale
-    return np.array([vx, vy]), phi, r_i, bp, law_speed
+    return np.array([vx, vy]), phi, r_i, bp, (ux, uy)
 
 
 def field_velocity(
@@ -337,14 +337,27 @@ def limit_turn_near_hull(yaw_cmd_rad: float, current_yaw_rad: float, clearance_m
 
 
 def contact_push(
-    law_speed_mps: float, boundary: BoundaryPoint, clearance_m: float, current_yaw_rad: float, barge: BargeEstimate,
-    params: ControlParams,
+    law_velocity: tuple[float, float], boundary: BoundaryPoint, clearance_m: float, current_yaw_rad: float,
+    barge: BargeEstimate, params: ControlParams,
 ) -> tuple[float, float] | None:
-    """``(forward speed, heading)`` that finishes a docking the law has left to the boat, or None (module doc, 7)."""
+    """``(forward speed, heading)`` that finishes a docking the law has left to the boat, or None (module doc, 7).
+
+    ``law_velocity`` is the law's (docking-limited) velocity in the barge frame. The law is done when it
+    does not move the tug along the hull, nor away from it; except that once the disc overlaps the hull
+    (clearance <= 0) its outward part is ignored: that is the law undoing a penetration of the disc, which
+    for a boat is room the bow has not reached yet (a boat backing out of it, side-on, turned round and
+    docked 5 s later in a live run).
+    """
     band = params.contact_push_clearance_m
-    if band is None or clearance_m > band or law_speed_mps >= params.heading_hold_speed_mps:
+    if band is None or clearance_m > band:
         return None
     nx, ny = boundary.normal
+    ux, uy = law_velocity
+    outward = ux * nx + uy * ny
+    along = math.hypot(ux - outward * nx, uy - outward * ny)
+    hold = params.heading_hold_speed_mps
+    if along >= hold or (outward >= hold and clearance_m > 0.0):
+        return None
     c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
     into_hull = math.atan2(-(s * nx + c * ny), -(c * nx - s * ny))
     aligned = abs(math.remainder(into_hull - current_yaw_rad, math.tau)) <= params.contact_push_heading_tolerance_rad
@@ -383,10 +396,10 @@ def compute(
         zero = np.zeros(2)
         return ControlOutput(velocity_mps=zero, speed_mps=0.0, yaw_rad=0.0, field_velocity_mps=zero, phi=math.nan,
                              body_position_m=zero, clearance_m=math.nan, neighbours_used=len(neighbours_m), valid=False)
-    v, phi, r_i, bp, law_speed = _field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params,
-                                                  neighbours_attached)
+    v, phi, r_i, bp, u = _field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params,
+                                         neighbours_attached)
     clearance = bp.signed_distance - field.robot_radius  # = hull.signed_distance(r_i): the same projection
-    pushed = contact_push(law_speed, bp, clearance, own.yaw_rad, barge, params)
+    pushed = contact_push(u, bp, clearance, own.yaw_rad, barge, params)
     speed, yaw = boat_command(v, own.yaw_rad, params) if pushed is None else pushed
     speed = delivered_approach_limit(speed, own, field.robot_radius, bp, clearance, barge, params)
     if speed > 0.0:  # turning in place cannot touch the barge: the hull outline lies inside the disc
