@@ -34,6 +34,8 @@ def _state(**kw) -> TugState:
 
 SAMPLES = [
     _state(),
+    _state(phase=Phase.ATTACHED, attached=True, relay_ccw_m=3.25, relay_cw_m=0.0),  # v2: with the relay
+    _state(phase=Phase.ATTACHED, attached=True, relay_cw_m=17.5),
     TugStatus(tug_id="tug-02", seq=1, t=3.0, phase=Phase.HOLD, health=Health.BARGE_STALE | Health.LINK_LOST,
               reason="barge pose stale (2.1 s) — holding", dropped=3, rejected=2, stale=1, version="0.1.0"),
     BargePose(seq=9, t=1.5, x_m=10.0, y_m=-2.0, yaw_rad=0.5, vx_mps=0.125, vy_mps=0.0, yaw_rate_radps=0.0078125,
@@ -52,14 +54,16 @@ SAMPLES = [
 def test_round_trip(msg) -> None:
     kind = p.kind_of(msg)
     data = p.encode(msg)
-    assert data[0] == p.SCHEMA_VERSION
+    relay = isinstance(msg, TugState) and (msg.relay_ccw_m, msg.relay_cw_m) != (None, None)
+    assert data[0] == (p.TUG_STATE_VERSION if relay else p.SCHEMA_VERSION)
     assert p.decode(kind, data) == msg
     assert p.decode(kind, bytearray(data)) == msg and p.decode(kind, memoryview(data)) == msg
 
 
 def test_documented_sizes() -> None:
-    sizes = {p.kind_of(m): len(p.encode(m)) for m in SAMPLES if not isinstance(m, (TugStatus, SitlTruth))}
-    assert sizes == {"tug-state": 71, "barge-pose": 61, "fleet-cmd": 46, "sim-clock": 21}
+    sizes = {p.kind_of(m): len(p.encode(m)) for m in SAMPLES[3:] + SAMPLES[:1] if not isinstance(m, (TugStatus, SitlTruth))}
+    assert sizes == {"tug-state": 71, "barge-pose": 61, "fleet-cmd": 46, "sim-clock": 21}  # tug-state v1
+    assert len(p.encode(SAMPLES[1])) == len(p.encode(SAMPLES[2])) == 87
     assert len(p.encode(SAMPLES[-1])) == 51 + 2 * 45
 
 
@@ -70,8 +74,26 @@ def test_tug_state_layout_is_the_documented_one() -> None:
     assert p.encode(m) == expected
 
 
+_V1_STATE = (bytes([1]) + b"tug1" + bytes(12) + struct.pack("<I", 7) + struct.pack("<3d", 12.25, -3.5, 4.0)
+             + struct.pack("<6f", 0.25, -0.5, 0.0625, 0.015625, 0.09375, 1.5) + bytes([Phase.ATTACHED, 1]))
+"""A tug-state as every daemon wrote it before v2 (what older mission logs hold as raw inbound bytes)."""
+
+
+def test_tug_state_v2_layout_is_the_documented_one_and_v1_is_still_read() -> None:
+    m = _state(phase=Phase.ATTACHED, attached=True, relay_ccw_m=3.25)
+    expected = bytes([2]) + _V1_STATE[1:-1] + bytes([0x01 | 0x02]) + struct.pack("<2d", 3.25, 0.0)
+    assert p.encode(m) == expected
+    both = p.encode(_state(relay_ccw_m=1.0, relay_cw_m=2.0, attached=True, phase=Phase.ATTACHED))
+    assert both[70] == 0x07 and struct.unpack("<2d", both[71:]) == (1.0, 2.0)
+    # nothing announced: the v1 bytes, exactly (old logs replay identically), and the old payload decodes
+    old = p.decode("tug-state", _V1_STATE)
+    assert old == _state(phase=Phase.ATTACHED, attached=True) and old.relay_ccw_m is None and old.relay_cw_m is None
+    assert p.encode(old) == _V1_STATE
+
+
 def test_encodings_are_named_per_kind() -> None:
-    assert p.encoding_name("tug-state") == "application/x-tugswarm-tug-state;v1"
+    assert p.encoding_name("tug-state") == "application/x-tugswarm-tug-state;v2"
+    assert p.encoding_name("barge-pose") == "application/x-tugswarm-barge-pose;v1"
     with pytest.raises(ValueError, match="kind"):
         p.encoding_name("nope")
 
@@ -89,7 +111,10 @@ def _reason(kind: str, data: bytes) -> str:
 @pytest.mark.parametrize("msg", SAMPLES, ids=lambda m: type(m).__name__)
 def test_wrong_version_truncation_and_trailing_bytes(msg) -> None:
     kind, data = p.kind_of(msg), p.encode(msg)
-    assert _reason(kind, bytes([2]) + data[1:]) == "version"
+    assert _reason(kind, bytes([p.KIND_VERSIONS[kind] + 1]) + data[1:]) == "version"
+    assert _reason(kind, bytes([0]) + data[1:]) == "version"
+    if kind == "tug-state":  # the other known version's layout has another length
+        assert _reason(kind, bytes([3 - data[0]]) + data[1:]) == "length"
     assert _reason(kind, b"") == "length"
     for n in range(1, len(data)):
         assert _reason(kind, data[:n]) in ("length", "id")  # a cut string length can look like an id
@@ -105,6 +130,30 @@ def test_nan_and_inf_in_any_float_field(offset: int) -> None:
         assert _reason("tug-state", bytes(data)) == "nan"
 
 
+@pytest.mark.parametrize("offset", [71, 79])
+def test_nan_and_inf_in_the_relay_fields(offset: int) -> None:
+    data = bytearray(p.encode(_state(relay_ccw_m=1.0, relay_cw_m=2.0)))
+    for bad in (math.nan, math.inf, -math.inf):
+        data[offset : offset + 8] = struct.pack("<d", bad)
+        assert _reason("tug-state", bytes(data)) == "nan"
+
+
+def test_relay_flags_and_values_must_agree() -> None:
+    one = bytearray(p.encode(_state(relay_ccw_m=1.0)))
+    assert _reason("tug-state", bytes(one[:70]) + bytes([0x08]) + bytes(one[71:])) == "enum"  # unknown bit
+    one[79:87] = struct.pack("<d", 0.5)  # a value where the cw flag is clear
+    assert _reason("tug-state", bytes(one)) == "range"
+    neg = bytearray(p.encode(_state(relay_cw_m=1.0)))
+    neg[79:87] = struct.pack("<d", -1.0)  # an arc coordinate is >= 0
+    assert _reason("tug-state", bytes(neg)) == "range"
+    v1 = p.encode(_state())
+    assert _reason("tug-state", v1[:70] + bytes([0x03])) == "enum"  # v1 has no relay bits
+    with pytest.raises(ValueError, match="relay_ccw_m"):
+        _state(relay_ccw_m=math.nan)
+    with pytest.raises(ValueError, match="relay_cw_m"):
+        _state(relay_cw_m=-0.5)
+
+
 def test_bad_enums_ids_and_ranges() -> None:
     data = bytearray(p.encode(_state()))
     assert _reason("tug-state", bytes(data[:69]) + bytes([99, 0])) == "enum"  # phase
@@ -118,10 +167,10 @@ def test_bad_enums_ids_and_ranges() -> None:
     not_psd = bytearray(p.encode(_state()))
     not_psd[57:61] = struct.pack("<f", 1.0)  # |cov_xy| > sqrt(xx * yy)
     assert _reason("tug-state", bytes(not_psd)) == "range"
-    cmd = bytearray(p.encode(SAMPLES[3]))
+    cmd = bytearray(p.encode(SAMPLES[5]))
     cmd[1] = 9
     assert _reason("fleet-cmd", bytes(cmd)) == "enum"
-    status = bytearray(p.encode(SAMPLES[1]))
+    status = bytearray(p.encode(SAMPLES[3]))
     status[30:32] = struct.pack("<H", 0x8000)
     assert _reason("tug-status", bytes(status)) == "enum"
     clock = p.encode(SimClock(seq=1, sim_time_s=1.0, speed_factor=1.0))
@@ -169,7 +218,8 @@ def _tug_states(draw) -> TugState:
     return TugState(tug_id=draw(_ids), seq=draw(st.integers(0, 2**32 - 1)), t=draw(_f64), x_m=draw(_f64),
                     y_m=draw(_f64), vx_mps=draw(_f32(-50, 50)), vy_mps=draw(_f32(-50, 50)), cov_xx_m2=xx,
                     cov_xy_m2=xy, cov_yy_m2=yy, yaw_rad=draw(_f32(-10, 10)), phase=draw(st.sampled_from(Phase)),
-                    attached=draw(st.booleans()))
+                    attached=draw(st.booleans()), relay_ccw_m=draw(st.none() | st.floats(0, 1e3)),
+                    relay_cw_m=draw(st.none() | st.floats(0, 1e3)))
 
 
 @settings(derandomize=True, max_examples=200, deadline=None)

@@ -1,6 +1,7 @@
 """Versioned compact zenoh payloads <-> `tugswarm.core.messages` values, and the zenoh key space.
 
-Wire format (every kind): little-endian ``struct`` layout, byte 0 = schema version (1). Times and
+Wire format (every kind): little-endian ``struct`` layout, byte 0 = schema version (1; tug-state 1 or
+2, :data:`KIND_VERSIONS`). Times and
 positions are float64; velocities, angles and covariances float32 (plenty for metres and radians,
 half the bytes). Strings are fixed 16-byte NUL-padded ASCII for ids, u8-length-prefixed UTF-8 for
 the free text of `TugStatus`. Decoders check the version, the exact length, finiteness and enums,
@@ -9,7 +10,8 @@ countable ``reason`` (``version``, ``length``, ``nan``, ``enum``, ``id``, ``rang
 
 | kind | layout | bytes |
 | --- | --- | --- |
-| tug-state | ver, id16, seq u32, t, x, y (f64), vx, vy, cov xx/xy/yy, yaw (f32), phase u8, flags u8 | 71 |
+| tug-state v1 | ver, id16, seq u32, t, x, y (f64), vx, vy, cov xx/xy/yy, yaw (f32), phase u8, flags u8 | 71 |
+| tug-state v2 | v1 + relay ccw, relay cw (f64 arc coordinates; flags bits 1, 2 say which are set) | 87 |
 | tug-status | ver, id16, seq u32, t f64, phase u8, health u16, dropped/rejected/stale u32, reason, version | 46+ |
 | barge-pose | ver, seq u32, t, x, y (f64), yaw, vx, vy, yaw rate, cov xx/xy/yy, var yaw (f32) | 61 |
 | fleet-cmd | ver, kind u8, seq u32, t f64, issuer id16, target id16 | 46 |
@@ -17,7 +19,12 @@ countable ``reason`` (``version``, ``length``, ``nan``, ``enum``, ``id``, ``rang
 | sitl-truth | ver, seq u32, t, x, y (f64), yaw, vx, vy, yaw rate (f32), incidents u32, n u16, n x tug (45) | 51+45n |
 
 Bump the version byte (and the kind's encoding ``;v2``) on any layout change; decoders reject
-versions they do not know. Pure: struct and math only.
+versions they do not know. tug-state v2 (the ``capture`` law's relay, docs/capture.md §2 L) adds the two
+announced free landing points: an unset one is 0.0 on the wire with its flag bit clear (never NaN; a set
+bit with a value outside [0, 1e6] m or an unset one that is not 0.0 is refused, reason ``range``). The
+encoder writes v1 for a state without announcement, byte for byte as before, so mission logs recorded
+before v2 (whose inbound payloads are raw v1 bytes, docs/logs.md) replay with every output identical as
+long as nothing announces; the decoder reads both. Pure: struct and math only.
 """
 
 from __future__ import annotations
@@ -45,6 +52,8 @@ from tugswarm.core.messages import (
 
 __all__ = [
     "SCHEMA_VERSION",
+    "TUG_STATE_VERSION",
+    "KIND_VERSIONS",
     "KINDS",
     "kind_of",
     "encoding_name",
@@ -64,8 +73,12 @@ __all__ = [
 ]
 
 SCHEMA_VERSION = 1
+"""Version byte of every kind but tug-state (:data:`KIND_VERSIONS`)."""
+TUG_STATE_VERSION = 2
+"""Newest tug-state layout (2: with the relay's announcement); the decoder also reads 1."""
 
 _TUG_STATE = struct.Struct("<B16sIdddffffffBB")
+_TUG_STATE_V2 = struct.Struct("<B16sIdddffffffBBdd")
 _TUG_STATUS = struct.Struct("<B16sIdBHIII")
 _BARGE_POSE = struct.Struct("<BIdddffffffff")
 _FLEET_CMD = struct.Struct("<BBId16s16s")
@@ -73,6 +86,8 @@ _SIM_CLOCK = struct.Struct("<BIdd")
 _TRUTH_HEAD = struct.Struct("<BIdddffffIH")
 _TRUTH_TUG = struct.Struct("<16sddfffB")
 _ATTACHED = 0x01
+_RELAY_CCW = 0x02  # tug-state v2 only
+_RELAY_CW = 0x04
 
 KINDS: dict[type, str] = {
     TugState: "tug-state",
@@ -84,6 +99,10 @@ KINDS: dict[type, str] = {
 }
 """Message type -> payload kind name (used in encodings, counters and logs)."""
 
+KIND_VERSIONS: dict[str, int] = {kind: SCHEMA_VERSION for kind in KINDS.values()} | {"tug-state": TUG_STATE_VERSION}
+"""Newest version of each kind's layout (what its encoding name says)."""
+_READS: dict[str, tuple[int, ...]] = {kind: (SCHEMA_VERSION,) for kind in KINDS.values()} | {"tug-state": (1, 2)}
+
 
 def kind_of(message: Message) -> str:
     """The payload kind of ``message`` (``"tug-state"``...)."""
@@ -91,10 +110,10 @@ def kind_of(message: Message) -> str:
 
 
 def encoding_name(kind: str) -> str:
-    """The zenoh encoding string of a kind: ``application/x-tugswarm-<kind>;v1``."""
+    """The zenoh encoding string of a kind: ``application/x-tugswarm-<kind>;v<newest version>``."""
     if kind not in _DECODERS:
         raise ValueError(f"kind: unknown payload kind {kind!r}")
-    return f"application/x-tugswarm-{kind};v{SCHEMA_VERSION}"
+    return f"application/x-tugswarm-{kind};v{KIND_VERSIONS[kind]}"
 
 
 # ------------------------------------------------------------------ encode
@@ -110,9 +129,15 @@ def _short_text(value: str, encoding: str) -> bytes:
 
 
 def _enc_tug_state(m: TugState) -> bytes:
-    return _TUG_STATE.pack(SCHEMA_VERSION, _id(m.tug_id), m.seq, m.t, m.x_m, m.y_m, m.vx_mps, m.vy_mps,
-                           m.cov_xx_m2, m.cov_xy_m2, m.cov_yy_m2, m.yaw_rad, m.phase,
-                           _ATTACHED if m.attached else 0)
+    flags = _ATTACHED if m.attached else 0
+    if m.relay_ccw_m is None and m.relay_cw_m is None:  # v1: nothing announced (module doc)
+        return _TUG_STATE.pack(1, _id(m.tug_id), m.seq, m.t, m.x_m, m.y_m, m.vx_mps, m.vy_mps,
+                               m.cov_xx_m2, m.cov_xy_m2, m.cov_yy_m2, m.yaw_rad, m.phase, flags)
+    flags |= (_RELAY_CCW if m.relay_ccw_m is not None else 0) | (_RELAY_CW if m.relay_cw_m is not None else 0)
+    return _TUG_STATE_V2.pack(2, _id(m.tug_id), m.seq, m.t, m.x_m, m.y_m, m.vx_mps, m.vy_mps,
+                              m.cov_xx_m2, m.cov_xy_m2, m.cov_yy_m2, m.yaw_rad, m.phase, flags,
+                              0.0 if m.relay_ccw_m is None else m.relay_ccw_m,
+                              0.0 if m.relay_cw_m is None else m.relay_cw_m)
 
 
 def _enc_tug_status(m: TugStatus) -> bytes:
@@ -205,13 +230,23 @@ def _enum(kind: str, cls: Any, value: int) -> Any:
 
 def _dec_tug_state(data: bytes) -> TugState:
     k = "tug-state"
-    v = _fixed(k, data, _TUG_STATE)
-    _check_floats(k, v[3:12])
-    if v[13] & ~_ATTACHED:
-        raise DecodeError(k, "enum", f"flags {v[13]:#x}")
+    v2 = data[0] == 2
+    v = _fixed(k, data, _TUG_STATE_V2 if v2 else _TUG_STATE)
+    _check_floats(k, v[3:12] + v[14:16])
+    flags = v[13]
+    if flags & ~(_ATTACHED | _RELAY_CCW | _RELAY_CW if v2 else _ATTACHED):
+        raise DecodeError(k, "enum", f"flags {flags:#x}")
+    relay: list[float | None] = [None, None]
+    if v2:
+        for side, bit in enumerate((_RELAY_CCW, _RELAY_CW)):
+            value = v[14 + side]
+            if flags & bit:
+                relay[side] = value  # its range: the TugState's own validation (reason "range")
+            elif value != 0.0:
+                raise DecodeError(k, "range", f"relay value {value!r} without its flag")
     return TugState(tug_id=_dec_id(k, v[1]), seq=v[2], t=v[3], x_m=v[4], y_m=v[5], vx_mps=v[6], vy_mps=v[7],
                     cov_xx_m2=v[8], cov_xy_m2=v[9], cov_yy_m2=v[10], yaw_rad=v[11], phase=_enum(k, Phase, v[12]),
-                    attached=bool(v[13] & _ATTACHED))
+                    attached=bool(flags & _ATTACHED), relay_ccw_m=relay[0], relay_cw_m=relay[1])
 
 
 def _dec_tug_status(data: bytes) -> TugStatus:
@@ -305,8 +340,9 @@ def decode(kind: str, data: bytes | bytearray | memoryview) -> Message:
     data = bytes(data)
     if not data:
         raise DecodeError(kind, "length", "empty payload")
-    if data[0] != SCHEMA_VERSION:
-        raise DecodeError(kind, "version", f"got {data[0]}, want {SCHEMA_VERSION}")
+    if data[0] not in _READS[kind]:
+        want = " or ".join(map(str, _READS[kind]))
+        raise DecodeError(kind, "version", f"got {data[0]}, want {want}")
     try:
         return decoder(data)
     except DecodeError:

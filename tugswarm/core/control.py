@@ -182,7 +182,8 @@ def _body_points(points: np.ndarray, barge: BargeEstimate) -> list[tuple[float, 
 
 
 def law_velocity(
-    law: ControlLaw, r_i: np.ndarray, r_n: np.ndarray, hull: Hull, params: FieldParams, attached_n: np.ndarray | None = None
+    law: ControlLaw, r_i: np.ndarray, r_n: np.ndarray, hull: Hull, params: FieldParams, attached_n: np.ndarray | None = None,
+    announcements_n: list | None = None,
 ) -> tuple[np.ndarray, float]:
     """Body-frame velocity of robot ``r_i`` with neighbours ``r_n`` (M, 2), and its potential.
 
@@ -190,10 +191,11 @@ def law_velocity(
     hands it to the law's one-robot form (the paper's law: exactly ``-k grad phi``, then its own
     saturation). A law without that form runs as a batch, own tug first (row 0, never attached), then
     the neighbours with ``attached_n`` (M,) (laws such as ``capture`` treat an attached neighbour as
-    one that holds still).
+    one that holds still). ``announcements_n``: what each neighbour announced (the capture law's relay,
+    passed through to `laws.velocity_of_one`).
     """
     field = potential(r_i, r_n, hull, params)
-    return velocity_of_one(law, r_i, r_n, attached_n, hull, params, field), field[0]
+    return velocity_of_one(law, r_i, r_n, attached_n, hull, params, field, announcements_n), field[0]
 
 
 def _field_velocity(
@@ -205,11 +207,12 @@ def _field_velocity(
     law: ControlLaw,
     params: ControlParams,
     neighbours_attached: np.ndarray | None,
+    neighbours_announcements: list | None = None,
 ) -> tuple[np.ndarray, float, np.ndarray, BoundaryPoint]:
     # `field_velocity`, plus the hull projection of the tug (compute's clearance reuses it).
     r_i = np.array(_body_points(own_position_m, barge)[0])
     r_n = np.array(_body_points(neighbours_m, barge)) if len(neighbours_m) else np.zeros((0, 2))
-    u, phi = law_velocity(law, r_i, r_n, hull, field, neighbours_attached)
+    u, phi = law_velocity(law, r_i, r_n, hull, field, neighbours_attached, neighbours_announcements)
     bp = hull.closest_boundary_point(r_i)
     ux, uy = docking_limit(u, r_i, hull, field.robot_radius, params, bp).tolist()
     c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
@@ -329,8 +332,10 @@ def compute(
     law: ControlLaw,
     params: ControlParams,
     neighbours_attached: np.ndarray | None = None,
+    neighbours_announcements: list | None = None,
 ) -> ControlOutput:
-    """Evaluate the field for ``own`` and turn it into a boat command.
+    """Evaluate the field for ``own`` and turn it into a boat command (``neighbours_announcements``: per
+    neighbour its relay announcement, `law_velocity`).
 
     Non-finite inputs (an estimate gone bad) give an output with ``valid=False`` and zeros, without
     evaluating the field (which refuses NaN).
@@ -342,7 +347,8 @@ def compute(
         zero = np.zeros(2)
         return ControlOutput(velocity_mps=zero, speed_mps=0.0, yaw_rad=0.0, field_velocity_mps=zero, phi=math.nan,
                              body_position_m=zero, clearance_m=math.nan, neighbours_used=len(neighbours_m), valid=False)
-    v, phi, r_i, bp = _field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params, neighbours_attached)
+    v, phi, r_i, bp = _field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params, neighbours_attached,
+                                      neighbours_announcements)
     speed, yaw = boat_command(v, own.yaw_rad, params)
     clearance = bp.signed_distance - field.robot_radius  # = hull.signed_distance(r_i): the same projection
     speed = delivered_approach_limit(speed, own, field.robot_radius, bp, clearance, barge, params)

@@ -52,6 +52,7 @@ evaluates its own tug as row 0 and builds its law with ``own_index`` = the tug's
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,10 +61,11 @@ from tugswarm.core.field_batch import neighbour_pairs
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
 from tugswarm.core.law_capture_arcs import arc_coordinates, blocked_half_widths, boundary_at, edge_starts, sees_blockers
-from tugswarm.core.law_capture_one import capture_velocity_of_one
+from tugswarm.core.law_capture_one import capture_announcement_of_one, capture_velocity_of_one
+from tugswarm.core.law_capture_relay import Announcements, announce, relayed_offsets
 from tugswarm.core.laws import LAWS, grouped_pairs, register_law, saturate
 
-__all__ = ["CaptureLaw", "Plan"]
+__all__ = ["Announcements", "CaptureLaw", "Plan"]
 
 _BIG = 1e300  # arc offset meaning "no landing point known: keep circulating"
 
@@ -84,6 +86,8 @@ class Plan:
     """Arc offset (<= 0) of the nearest free point clockwise [m]."""
     verified_right: NDArray[np.bool_]
     verified_left: NDArray[np.bool_]
+    relayed: NDArray[np.bool_]
+    """The landing point is a neighbour's announced free point (:attr:`CaptureLaw.relay`)."""
     delta: NDArray[np.float64]
     """Arc offset of the landing point [m]; ``+-1e300``: none known, circulate counter-clockwise (+) or clockwise (-)."""
     nominal: NDArray[np.float64]
@@ -145,6 +149,12 @@ class CaptureLaw:
     """The robot number of row 0 (its sweep parity): a daemon's own tug, evaluated as row 0 of its batch,
     passes its index in the fleet config (:meth:`for_robot`). None: row 0 is robot 0 of its group, like every
     other row numbered by its place in its group (the study's trials)."""
+    relay: bool = True
+    """One-hop relay (``law_capture_relay.py``, docs/capture.md §2 L): attached robots announce the nearest
+    free landing points beside them that they verify, and a blocked robot that verifies no free end of its
+    own takes the nearest announced point not blocked in its view instead of searching blind. The
+    announcements come from a past step (:meth:`announce`; the daemon: the neighbours' tug states). False:
+    no announcements are made or heard (the law of 970821e)."""
     name: str = "capture"
 
     def __post_init__(self) -> None:
@@ -169,6 +179,28 @@ class CaptureLaw:
         """This law for the robot numbered ``index`` evaluated as row 0 (a tug daemon: its fleet index)."""
         return replace(self, own_index=int(index))
 
+    @property
+    def hears_announcements(self) -> bool:
+        """True when the one-robot form takes the neighbours' announcements (:attr:`relay`)."""
+        return self.relay
+
+    def announce(self, positions: NDArray[np.float64], attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
+                 groups: NDArray[np.int64] | None = None) -> Announcements | None:
+        """What each attached robot announces from its own view (``law_capture_relay.announce``), for
+        :meth:`velocities` of a later step; None without :attr:`relay`."""
+        if not self.relay:
+            return None
+        return announce(self, positions, attached, hull, params, groups)
+
+    def announcement_of_one(self, own: NDArray[np.float64], neighbours: NDArray[np.float64],
+                            neighbours_attached: NDArray[np.bool_], hull: Hull,
+                            params: FieldParams) -> tuple[float | None, float | None]:
+        """``(ccw, cw)``: what the attached robot at ``own`` announces (:meth:`announce`'s row 0, on floats);
+        ``(None, None)`` without :attr:`relay`."""
+        if not self.relay:
+            return None, None
+        return capture_announcement_of_one(self, own, neighbours, neighbours_attached, hull, params)
+
     def spacing(self, params: FieldParams) -> tuple[float, float, float, float]:
         """``(c_safe, D, lane, claim)`` for these field parameters [m]: kept clearance, landing spacing
         (centre to centre), lane clearance, claim clearance."""
@@ -178,8 +210,10 @@ class CaptureLaw:
         return max(params.dmin - tol, 0.0), pitch + self.landing_margin * params.dmin, lane, self.claim_fraction * lane
 
     def plan(self, positions: NDArray[np.float64], attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
-             groups: NDArray[np.int64] | None = None) -> Plan:
-        """Every robot's landing decision, nominal velocity and safety half-planes (see :class:`Plan`)."""
+             groups: NDArray[np.int64] | None = None, announcements: Announcements | None = None) -> Plan:
+        """Every robot's landing decision, nominal velocity and safety half-planes (see :class:`Plan`);
+        ``announcements`` (M rows): what each robot announced at a past step (:meth:`announce`), heard by
+        its neighbours within range when :attr:`relay` (None: nothing heard)."""
         p = np.asarray(positions, dtype=float).reshape(-1, 2)
         att = np.asarray(attached, dtype=bool).reshape(-1)
         n = len(p)
@@ -245,6 +279,11 @@ class CaptureLaw:
         nearer = np.where(x_right <= -x_left, x_right, x_left)
         sweep = np.where(self.robot_numbers(n, groups) % 2 == 1, -np.inf, np.inf) if self.sweep_by_parity else np.inf
         blind = np.where(e > self.approach_height * lane, nearer, sweep)
+        relayed = np.zeros(n, dtype=bool)
+        if self.relay and announcements is not None:  # one hop: a neighbour's verified free point
+            heard = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi)
+            relayed = ~free_here & ~ok_r & ~ok_l & ~np.isnan(heard)
+            blind = np.where(relayed, heard, blind)
         escape = np.where(go_r, x_right, np.where(ok_l, x_left, blind))
         delta = np.where(free_here, ascent, escape)
         if self.vertex_gain is not None:
@@ -286,7 +325,7 @@ class CaptureLaw:
         free = np.flatnonzero(~att)
         return Plan(
             s=s, clearance=e, free_here=free_here, x_right=x_right, x_left=x_left, verified_right=ok_r,
-            verified_left=ok_l, delta=delta, nominal=u,
+            verified_left=ok_l, relayed=relayed & ~att, delta=delta, nominal=u,
             cons_robot=np.concatenate((me, free, free)),
             cons_normal=np.concatenate((np.column_stack((nx, ny)), normal[free], inward[free])),
             cons_bound=np.concatenate((
@@ -297,13 +336,14 @@ class CaptureLaw:
         )
 
     def velocities(self, positions: NDArray[np.float64], attached: NDArray[np.bool_], hull: Hull,
-                   params: FieldParams, groups: NDArray[np.int64] | None = None) -> NDArray[np.float64]:
+                   params: FieldParams, groups: NDArray[np.int64] | None = None,
+                   announcements: Announcements | None = None) -> NDArray[np.float64]:
         """(M, 2) velocities [m/s]: :meth:`plan`'s nominal through the safety filter; attached robots get 0."""
         p = np.asarray(positions, dtype=float).reshape(-1, 2)
         if len(p) == 0:
             return np.zeros((0, 2))
         att = np.asarray(attached, dtype=bool).reshape(-1)
-        plan = self.plan(p, att, hull, params, groups)
+        plan = self.plan(p, att, hull, params, groups, announcements)
         u = safety_filter(plan.nominal, plan.cons_robot, plan.cons_normal, plan.cons_bound, self.passes)
         if self.speed_limit_mps is not None:
             u = saturate(u, self.speed_limit_mps)
@@ -312,10 +352,14 @@ class CaptureLaw:
 
     def velocity_of_one(self, own: NDArray[np.float64], neighbours: NDArray[np.float64],
                         neighbours_attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
-                        field: tuple[float, NDArray[np.float64]] | None = None) -> NDArray[np.float64]:
+                        field: tuple[float, NDArray[np.float64]] | None = None,
+                        announcements: Any = None) -> NDArray[np.float64]:
         """:class:`~tugswarm.core.laws.OneRobotLaw`: row 0 of :meth:`velocities` (own robot first, never
-        attached) on Python floats (``law_capture_one.py``: ~0.1 ms, not milliseconds); ``field`` is unused."""
-        return np.array(capture_velocity_of_one(self, own, neighbours, neighbours_attached, hull, params))
+        attached) on Python floats (``law_capture_one.py``: ~0.1 ms, not milliseconds); ``field`` is unused;
+        ``announcements``: one ``(ccw, cw)`` pair (arc coordinates or None) per neighbour, what it announced
+        (the batch's ``announcements`` rows 1..M), or None for none."""
+        return np.array(capture_velocity_of_one(self, own, neighbours, neighbours_attached, hull, params,
+                                                announcements=announcements))
 
     def _better_vertex(self, hull: Hull, s: NDArray[np.float64], delta: NDArray[np.float64], free_here: NDArray[np.bool_],
                        go_r: NDArray[np.bool_], ok_l: NDArray[np.bool_], x_right: NDArray[np.float64],

@@ -11,7 +11,11 @@ from numpy.typing import NDArray
 
 from tugswarm.core.geometry import Hull
 
-__all__ = ["arc_coordinates", "blocked_half_widths", "boundary_at", "edge_starts", "sees_blockers"]
+__all__ = ["END_SLACK_M", "arc_coordinates", "blocked_half_widths", "boundary_at", "edge_starts", "sees_blockers"]
+
+END_SLACK_M = 1e-9
+"""The relay (``law_capture_relay.py``): an announced point within this of the end of a blocked arc the
+listener sees counts as free (it is that end, computed by another robot: round-off)."""
 
 
 def edge_starts(hull: Hull) -> NDArray[np.float64]:

@@ -24,12 +24,12 @@ from typing import TYPE_CHECKING, Any
 
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
-from tugswarm.core.law_capture_arcs import edge_starts
+from tugswarm.core.law_capture_arcs import END_SLACK_M, edge_starts
 
 if TYPE_CHECKING:
     from tugswarm.core.law_capture import CaptureLaw
 
-__all__ = ["capture_velocity_of_one"]
+__all__ = ["capture_announcement_of_one", "capture_velocity_of_one"]
 
 _BIG = 1e300  # as law_capture._BIG: "no landing point known: keep circulating"
 _TWO_PI = 2.0 * math.pi
@@ -254,8 +254,83 @@ def _sign(v: float) -> float:
     return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else v)
 
 
+def _hop(arcs: list[tuple[float, float]], x: float, right: bool) -> float:
+    """``law_capture_relay._hop`` for one robot: from ``x`` over the chained open arcs to a free point."""
+    for _ in range(len(arcs) + 1):
+        ends = [hi if right else lo for lo, hi in arcs if lo < x < hi]
+        if not ends:
+            break
+        x = max(x, max(ends)) if right else min(x, min(ends))
+    return x
+
+
+def _inputs(own: Any, neighbours: Any, neighbours_attached: Any) -> tuple[float, float, list[tuple[float, float]], list[bool]]:
+    px, py = float(own[0]), float(own[1])
+    nbrs = [(float(a), float(b)) for a, b in (neighbours.tolist() if hasattr(neighbours, "tolist") else neighbours)]
+    flags = [bool(f) for f in (neighbours_attached.tolist() if hasattr(neighbours_attached, "tolist")
+                               else neighbours_attached)]
+    if not (math.isfinite(px) and math.isfinite(py) and all(map(math.isfinite, chain.from_iterable(nbrs)))):
+        raise ValueError("positions: must be finite (found NaN or inf)")
+    if len(flags) != len(nbrs):
+        raise ValueError(f"neighbours_attached: {len(flags)} flags for {len(nbrs)} neighbours")
+    return px, py, nbrs, flags
+
+
+def capture_announcement_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_attached: Any,
+                                hull: Hull, params: FieldParams) -> tuple[float | None, float | None]:
+    """Row 0 of ``law_capture_relay.announce(law, vstack([own, neighbours]), [True, *neighbours_attached], ...)``.
+
+    What the attached robot at ``own`` announces from its own view: ``(ccw, cw)``, the arc coordinates
+    [m] of the nearest free landing points counter-clockwise and clockwise of it that it verifies, None
+    where it verifies none. Raises as :func:`capture_velocity_of_one`.
+    """
+    g = _geom(hull)
+    rho = params.robot_radius
+    _, landing, _, claim = law.spacing(params)
+    perimeter = g.perimeter
+    px, py, nbrs, flags = _inputs(own, neighbours, neighbours_attached)
+    q0x, q0y, _, n0x, n0y, sd, edge0, offset0, s0 = _project(hull, g, px, py)
+    ahead0, behind0 = _half_widths(g, edge0, offset0, q0x, q0y, landing)
+    arcs = []
+    two_rho, ds = 2.0 * rho, params.ds
+    for (xj, yj), att_j in zip(nbrs, flags):
+        dx, dy = px - xj, py - yj
+        if not math.sqrt(dx * dx + dy * dy) - two_rho < ds:
+            continue
+        qx, qy, _, _, _, sd_j, edge, offset, s_j = _project(hull, g, xj, yj)
+        if att_j or sd_j - rho < claim:
+            ahead, behind = _half_widths(g, edge, offset, qx, qy, landing)
+            rel = (s_j - s0 + 0.5 * perimeter) % perimeter - 0.5 * perimeter
+            arcs.append((rel - behind, rel + ahead))
+    height = law.verify_slack * claim
+    reach = params.neighbour_range
+    out: list[float | None] = []
+    for x0, direction in ((ahead0, +1), (-behind0, -1)):
+        x = _hop(arcs, x0, direction > 0)
+        seen = _sees_blockers(g, n0x, n0y, sd, s0, x, direction, landing, rho, height, reach)
+        out.append((s0 + x) % perimeter if seen else None)
+    return out[0], out[1]
+
+
+def _relayed(s0: float, perimeter: float, heard: list[tuple[float | None, float | None]],
+             arcs: list[tuple[float, float]]) -> float | None:
+    """``law_capture_relay.relayed_offsets`` for one robot: the nearest announced point not blocked in its view."""
+    best: float | None = None
+    for pair in heard:
+        for s_ann in pair:
+            if s_ann is None:
+                continue
+            x = (s_ann - s0 + 0.5 * perimeter) % perimeter - 0.5 * perimeter
+            if any(lo + END_SLACK_M < x < hi - END_SLACK_M for lo, hi in arcs):
+                continue
+            if best is None or abs(x) < abs(best) or (abs(x) == abs(best) and x > best):
+                best = x
+    return best
+
+
 def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_attached: Any,
-                            hull: Hull, params: FieldParams, trace: dict[str, Any] | None = None) -> tuple[float, float]:
+                            hull: Hull, params: FieldParams, trace: dict[str, Any] | None = None,
+                            announcements: Any = None) -> tuple[float, float]:
     """Row 0 of ``law.velocities(vstack([own, neighbours]), [False, *neighbours_attached], hull, params)``.
 
     Args:
@@ -265,8 +340,11 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
         hull, params: as for the batch.
         trace: if given, filled with the intermediate values that :class:`~tugswarm.core.law_capture.Plan`
             holds for row 0 (``s``, ``clearance``, ``free_here``, ``x_right``, ``x_left``, ``delta``,
-            ``nominal``; ``verified_right`` and ``verified_left`` when blocked) and ``yielded``, so a
-            test can say where the two forms part.
+            ``nominal``; ``verified_right`` and ``verified_left`` when blocked), ``yielded`` and
+            ``relayed``, so a test can say where the two forms part.
+        announcements: None, or per neighbour ``(ccw, cw)``, the arc coordinates it announced (None for
+            none): the batch's ``announcements`` rows 1..M (``law_capture_relay.Announcements``). Heard
+            only with ``law.relay``, from neighbours within range.
 
     Returns:
         ``(u_x, u_y)`` [m/s].
@@ -279,14 +357,9 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
     rho = params.robot_radius
     c_safe, landing, lane, claim = law.spacing(params)
     perimeter = g.perimeter
-    px, py = float(own[0]), float(own[1])
-    nbrs = [(float(a), float(b)) for a, b in (neighbours.tolist() if hasattr(neighbours, "tolist") else neighbours)]
-    flags = [bool(f) for f in (neighbours_attached.tolist() if hasattr(neighbours_attached, "tolist")
-                               else neighbours_attached)]
-    if not (math.isfinite(px) and math.isfinite(py) and all(map(math.isfinite, chain.from_iterable(nbrs)))):
-        raise ValueError("positions: must be finite (found NaN or inf)")
-    if len(flags) != len(nbrs):
-        raise ValueError(f"neighbours_attached: {len(flags)} flags for {len(nbrs)} neighbours")
+    px, py, nbrs, flags = _inputs(own, neighbours, neighbours_attached)
+    if announcements is not None and len(announcements) != len(nbrs):
+        raise ValueError(f"announcements: {len(announcements)} for {len(nbrs)} neighbours")
 
     q0x, q0y, on_edge0, n0x, n0y, sd, edge0, offset0, s0 = _project(hull, g, px, py)
     e = sd - rho
@@ -294,11 +367,14 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
     # neighbours within range, in row order: (n_x, n_y, clearance, attached, e_j, projection)
     near: list[tuple[float, float, float, bool, float, tuple[float, ...]]] = []
     two_rho, ds = 2.0 * rho, params.ds
-    for (xj, yj), att_j in zip(nbrs, flags):
+    heard: list[tuple[float | None, float | None]] = []
+    for m, ((xj, yj), att_j) in enumerate(zip(nbrs, flags)):
         dx, dy = px - xj, py - yj
         dist = math.sqrt(dx * dx + dy * dy)
         if not dist - two_rho < ds:
             continue
+        if announcements is not None and law.relay:
+            heard.append(announcements[m])
         ux, uy = (dx / dist, dy / dist) if dist > 0.0 else (0.0, 0.0)
         proj = _project(hull, g, xj, yj)
         near.append((ux, uy, dist - two_rho, att_j, proj[5] - rho, proj))
@@ -315,6 +391,7 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
 
     next_right = min((lo for lo, _ in arcs if lo >= 0.0), default=math.inf)
     next_left = max((hi for _, hi in arcs if hi <= 0.0), default=-math.inf)
+    relayed = False
     stretch: tuple[float, float] | None = None  # the landing stretch (law_capture.CaptureLaw._better_vertex)
     if free_here:  # grasp ascent on a free stretch; vertices are the maxima of |rbar|
         sigma = _sign(q0x * g.tx[edge0] + q0y * g.ty[edge0]) if on_edge0 else 0.0
@@ -332,11 +409,15 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
         elif ok_l:
             delta = x_left
             stretch = (max((hi for _, hi in arcs if hi <= x_left), default=-math.inf), x_left)
-        elif e > law.approach_height * lane:
-            delta = x_right if x_right <= -x_left else x_left
-        else:  # the own sweep: counter-clockwise if row 0's robot number is even
-            number = 0 if law.own_index is None else law.own_index
-            delta = -_BIG if law.sweep_by_parity and number % 2 == 1 else _BIG
+        else:
+            relay = _relayed(s0, perimeter, heard, arcs) if heard else None
+            if relay is not None:  # one hop: a neighbour's verified free point (law_capture_relay.py)
+                delta, relayed = relay, True
+            elif e > law.approach_height * lane:
+                delta = x_right if x_right <= -x_left else x_left
+            else:  # the own sweep: counter-clockwise if row 0's robot number is even
+                number = 0 if law.own_index is None else law.own_index
+                delta = -_BIG if law.sweep_by_parity and number % 2 == 1 else _BIG
     if stretch is not None and law.vertex_gain is not None and not math.isinf(delta):
         delta = _better_vertex(g, s0, delta, stretch, params.neighbour_range, law.vertex_gain,
                                (n0x, n0y, sd, landing, rho, law.verify_slack * claim))
@@ -372,7 +453,8 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
 
     if trace is not None:
         trace.update(s=s0, clearance=e, free_here=free_here, x_right=x_right, x_left=x_left, delta=delta,
-                     nominal=(ux0, uy0), yielded=law.yield_margin > 0.0 and pressed)
+                     nominal=(ux0, uy0), yielded=law.yield_margin > 0.0 and pressed,
+                     relayed=relayed)
         if not free_here:
             trace.update(verified_right=ok_r, verified_left=ok_l)
     # the safety half-planes a . u >= b, in the batch's order: neighbours, hull, workspace wall

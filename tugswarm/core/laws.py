@@ -106,13 +106,20 @@ def velocity_of_one(
     hull: Hull,
     params: FieldParams,
     field: tuple[float, NDArray[np.float64]] | None = None,
+    announcements: Any = None,
 ) -> NDArray[np.float64]:
     """The free robot ``own``'s (2,) velocity under ``law``: its :class:`OneRobotLaw` form if it has one,
-    else its batch with ``own`` as row 0 (never attached) and ``neighbours_attached`` (None = none)."""
+    else its batch with ``own`` as row 0 (never attached) and ``neighbours_attached`` (None = none).
+
+    ``announcements``: per neighbour what it announced (the ``capture`` law's relay: a ``(ccw, cw)`` pair
+    of arc coordinates or None), handed to a law whose ``hears_announcements`` is true (its one-robot form
+    takes them as ``announcements=``); other laws never see them."""
     nbrs = np.asarray(neighbours, dtype=float).reshape(-1, 2)
     attached_n = np.zeros(len(nbrs), dtype=bool) if neighbours_attached is None else np.asarray(neighbours_attached, dtype=bool)
     one = getattr(law, "velocity_of_one", None)
     if one is not None:
+        if announcements is not None and getattr(law, "hears_announcements", False):
+            return np.asarray(one(own, nbrs, attached_n, hull, params, field, announcements=announcements), dtype=float)
         return np.asarray(one(own, nbrs, attached_n, hull, params, field), dtype=float)
     positions = np.vstack([np.asarray(own, dtype=float).reshape(1, 2), nbrs])
     attached = np.concatenate([[False], attached_n])

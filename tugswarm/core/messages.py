@@ -166,10 +166,20 @@ class TugState:
     """Heading as world yaw [rad], CCW from +x (east)."""
     phase: Phase
     attached: bool
+    relay_ccw_m: float | None = None
+    """The ``capture`` law's relay (docs/capture.md §2 L): the arc coordinate [m] (counter-clockwise from the
+    hull's vertex 0, barge frame) of the nearest free landing point counter-clockwise of this tug that it
+    verifies from its own view, announced while it is attached; None: nothing announced."""
+    relay_cw_m: float | None = None
+    """The same, clockwise of this tug."""
 
     def __post_init__(self) -> None:
         check_tug_id("tug_id", self.tug_id)
         object.__setattr__(self, "phase", Phase(self.phase))
+        for name in ("relay_ccw_m", "relay_cw_m"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and 0.0 <= value <= MAX_ABS_POSITION_M):
+                raise ValueError(f"{name}: must be None or a finite arc coordinate in [0, {MAX_ABS_POSITION_M:g}] m, got {value!r}")
         # Fast path for the common case (every neighbour, every tick); the named checks below only
         # run to say what is wrong. NaN fails every comparison, so it takes the slow path too.
         if not (_fast_ok(self.t, self.yaw_rad, self.x_m, self.y_m, self.vx_mps, self.vy_mps,

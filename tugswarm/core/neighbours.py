@@ -99,7 +99,7 @@ _COUNTER: dict[Admission, str | None] = {
 class Neighbour:
     """One other tug: its track and what its last message said."""
 
-    __slots__ = ("tug_id", "track", "seq", "msg_t", "phase", "attached", "yaw_rad", "alive", "acknowledged")
+    __slots__ = ("tug_id", "track", "seq", "msg_t", "phase", "attached", "yaw_rad", "relay", "alive", "acknowledged")
 
     def __init__(self, tug_id: str, track: NeighbourTrack, msg: TugState) -> None:
         self.tug_id = tug_id
@@ -113,6 +113,7 @@ class Neighbour:
         self.phase: WirePhase = msg.phase
         self.attached: bool = msg.attached
         self.yaw_rad: float = msg.yaw_rad
+        self.relay: tuple[float | None, float | None] = (msg.relay_ccw_m, msg.relay_cw_m)
 
     def stale(self, t: float, timeout_s: float) -> bool:
         return (not self.alive) or t - self.track.t > timeout_s
@@ -217,6 +218,13 @@ class NeighbourTable:
         """True if the neighbour says it is attached, or is a silent one kept as a stationary obstacle."""
         e = self._by_id[tug_id]
         return e.attached or e.acknowledged
+
+    def announcement(self, tug_id: str, t: float) -> tuple[float | None, float | None]:
+        """What the neighbour's last state announced (the capture law's relay: free landing points as arc
+        coordinates, ``(ccw, cw)``), ``(None, None)`` once its track is stale: an announcement is only as
+        good as the state it came with, and an acknowledged silent tug is an obstacle, not a witness."""
+        e = self._by_id[tug_id]
+        return (None, None) if e.stale(t, self.params.timeout_s) else e.relay
 
     def field_positions(self, t: float, own_position: np.ndarray, range_m: float) -> tuple[list[str], np.ndarray]:
         """World positions of the neighbours the field must see: the paper's sensing model.

@@ -30,8 +30,8 @@ import numpy as np
 from tugswarm import __version__
 from tugswarm.core import vehicle as vh
 from tugswarm.core.commands import Command, LogRecord, Publish, PublishKind
-from tugswarm.core.control import ControlOutput, ControlParams, compute
-from tugswarm.core.estimator import BargeEstimator, EstimatorParams, OwnEstimator, Verdict
+from tugswarm.core.control import ControlOutput, ControlParams, body_frame, compute
+from tugswarm.core.estimator import BargeEstimate, BargeEstimator, EstimatorParams, OwnEstimator, Verdict
 from tugswarm.core.events import Event, InputDropped, Liveliness, Received, Tick
 from tugswarm.core.frames import compass_to_yaw, geodetic_to_enu, yaw_to_compass
 from tugswarm.core.health import Condition, Counters, Health, assess, waiting_reason
@@ -119,6 +119,8 @@ class TugCore:
         self._t = -math.inf
         self._logs: list[LogRecord] = []  # noted between ticks, emitted on the next one
         self._last_yaw: float | None = None  # ENU yaw of the last setpoint sent
+        self._view: tuple[BargeEstimate, np.ndarray, np.ndarray] | None = None  # this tick's barge, neighbours, flags
+        self._relay = bool(getattr(self.law, "hears_announcements", False))  # the capture law's relay
 
     # ------------------------------------------------------------------ inbound
     def handle(self, event: Event) -> list[Command]:
@@ -272,10 +274,15 @@ class TugCore:
             for tug_id in self.neighbours.acknowledge_stale(t):
                 out.append(LogRecord(t=t, kind="neighbour", text=f"{tug_id} silent: kept as a stationary obstacle (operator resume)"))
         self.control = None
+        self._view = None
         if own is not None and barge is not None and own.heading_known:
             ids, positions = self.neighbours.field_positions(t, own.position_m, self.field.neighbour_range)
             attached = np.array([self.neighbours.holds_still(i) for i in ids], dtype=bool)
-            self.control = compute(own, barge, positions, self.hull, self.field, self.law, self.control_params, attached)
+            # the relay: each neighbour's announcement comes with its last state (none once it is stale)
+            heard = [self.neighbours.announcement(i, t) for i in ids] if self._relay else None
+            self.control = compute(own, barge, positions, self.hull, self.field, self.law, self.control_params, attached,
+                                   heard)
+            self._view = (barge, positions, attached)
         link_ok = self._hb is not None and t - self._hb.t <= self.config.timeouts.link_s
         conditions = assess(self, t, own, link_ok)
         triggers = self._triggers(t, link_ok, conditions)
@@ -399,6 +406,16 @@ class TugCore:
             out += self._request_arm(t, False)
         return out
 
+    def _announcement(self) -> tuple[float | None, float | None]:
+        """The relay's announcement for the own state (docs/capture.md §2 L): while attached, the free landing
+        points beside the tug that it verifies from its own view (this tick's neighbours), as arc coordinates."""
+        ctl, view = self.control, self._view
+        if not (self._relay and self.phase is Phase.ATTACHED and ctl is not None and ctl.valid and view is not None):
+            return None, None
+        barge, positions, attached = view
+        r_n = body_frame(positions, barge) if len(positions) else np.zeros((0, 2))
+        return self.law.announcement_of_one(ctl.body_position_m, r_n, attached, self.hull, self.field)
+
     def _publish(self, t: float, own, changed: bool) -> list[Command]:  # noqa: ANN001
         out: list[Command] = []
         rates = self.config.rates
@@ -407,11 +424,13 @@ class TugCore:
             (x, y), (vx, vy) = own.position_m.tolist(), own.velocity_mps.tolist()  # Python floats, as the wire wants
             (cxx, cxy), (_, cyy) = own.position_cov_m2.tolist()
             if all(map(math.isfinite, (x, y, vx, vy, cxx, cxy, cyy, own.yaw_rad))):
+                relay_ccw, relay_cw = self._announcement()
                 self._seq["state"] = (self._seq["state"] + 1) % 2**32
                 out.append(Publish(kind=PublishKind.STATE, message=TugState(
                     tug_id=self.tug_id, seq=self._seq["state"], t=t, x_m=x, y_m=y, vx_mps=vx, vy_mps=vy,
                     cov_xx_m2=cxx, cov_xy_m2=cxy, cov_yy_m2=cyy,
                     yaw_rad=float(own.yaw_rad), phase=WirePhase[self.phase.name], attached=self.phase is Phase.ATTACHED,
+                    relay_ccw_m=relay_ccw, relay_cw_m=relay_cw,
                 )))
         due, self._next["status"] = _due(t, self._next["status"], 1.0 / rates.status_hz)
         if due or changed:

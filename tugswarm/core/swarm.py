@@ -17,6 +17,12 @@ mask ``(T, N)``. Each step, for the trials still running:
    acts as a local speed limit ``step_fraction * c_i / dt``; elsewhere the step is plain explicit Euler;
 4. a free robot whose hull clearance ``sd - rho`` is within ``capture_tolerance_m`` is attached from then on.
 
+A law with an ``announce`` method (the ``capture`` law's relay: attached robots announce free landing
+points they see) announces every ``announce_period_s`` from the state of that step, and the law hears
+those announcements (``velocities(..., announcements=...)``) from ``announce_delay_s`` later (at least the
+next step) until newer ones arrive: never the same step's, as a daemon hears its neighbours' one state
+message late.
+
 Per recorded step it keeps, per trial, ``sum_i phi_i`` (the paper's potential, whatever the law), the
 max-transfer ``q`` over attached robots (eq. 7), its smooth form ``sum |rbar_i|``, the minimum pair
 distance and the number attached. Over the whole run it tracks the minimum pair distance, collisions (a
@@ -28,7 +34,9 @@ Pure: no clock, no randomness (start positions are an input).
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -64,6 +72,13 @@ class SwarmParams:
     stall_speed_mps: float | None = None
     """Also stop a trial once every free robot moves slower than this (a stall: at that speed it cannot
     travel more than ``stall_speed_mps * horizon_s`` in the rest of the run); None = never."""
+    announce_period_s: float = 0.1
+    """A law that announces (``law.announce``: the ``capture`` law's relay) announces from the state every
+    this long, as a tug daemon publishes its state (10 Hz) [s]."""
+    announce_delay_s: float = 0.1
+    """An announcement is heard this long after the state it was computed from, at least one step: a
+    daemon hears it with its tug's next state message, one state period late [s]. With the defaults and
+    ``dt_s = 0.05`` the robots steer by announcements 0.10-0.15 s old."""
 
     def __post_init__(self) -> None:
         for name in ("dt_s", "horizon_s", "capture_tolerance_m"):
@@ -77,6 +92,9 @@ class SwarmParams:
             raise ValueError(f"stall_speed_mps: must be > 0 or None, got {self.stall_speed_mps}")
         if self.record_every < 1:
             raise ValueError(f"record_every: must be >= 1, got {self.record_every}")
+        for name in ("announce_period_s", "announce_delay_s"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name}: must be finite and >= 0, got {getattr(self, name)}")
 
     @property
     def steps(self) -> int:
@@ -270,6 +288,11 @@ def simulate(
     stop_speed = 0.0 if sim.stall_speed_mps is None else sim.stall_speed_mps  # speed < 0: never
     stalled = np.zeros(trials, dtype=bool)
     taken = 0
+    announce = getattr(law, "announce", None)
+    period = max(1, int(round(sim.announce_period_s / sim.dt_s)))
+    delay = max(1, int(np.ceil(sim.announce_delay_s / sim.dt_s - 1e-9)))
+    queue: deque[tuple[int, Any]] = deque()  # (first step that hears it, announcements of every robot)
+    heard: Any = None
     for step in range(1, steps + 1):
         running = ~stalled
         if sim.stop_when_grasped:
@@ -281,7 +304,21 @@ def simulate(
         ta = len(idx)
         flat = sub.reshape(-1, 2)
         groups = np.repeat(np.arange(ta, dtype=np.int64), n) if ta > 1 else None
-        vel = law.velocities(flat, sub_att.reshape(-1), hull, params, groups)
+        rows = (idx[:, None] * n + np.arange(n)[None, :]).reshape(-1)
+        if announce is not None and (step - 1) % period == 0:  # from this step's state, heard later
+            made = announce(flat, sub_att.reshape(-1), hull, params, groups)
+            if made is None:
+                announce = None  # the law does not announce (the capture law without its relay)
+            else:
+                base = queue[-1][1] if queue else heard
+                base = type(made).none(trials * n) if base is None else base
+                queue.append((step + delay, base.put(rows, made)))
+        while queue and queue[0][0] <= step:
+            heard = queue.popleft()[1]
+        if heard is None:
+            vel = law.velocities(flat, sub_att.reshape(-1), hull, params, groups)
+        else:
+            vel = law.velocities(flat, sub_att.reshape(-1), hull, params, groups, announcements=heard.take(rows))
         if np.isfinite(limit).any():
             vel = saturate(vel, np.tile(limit, ta))
         vel = vel.reshape(ta, n, 2)

@@ -1,0 +1,193 @@
+"""The capture law's one-hop relay (law_capture_relay.py): announcements, who takes them, both forms, the delay.
+
+An attached robot announces the nearest free landing points beside it that it verifies from its own view; a
+blocked robot that verifies no free end of its own takes the nearest announced point of a neighbour in range
+that is not blocked in its own view (docs/capture.md §2 L). The daemon evaluates the one-robot forms
+(law_capture_one.py) and hears announcements in its neighbours' tug states; the study evaluates the batch
+and hears the announcements of a past step (swarm.simulate). These tests hold the forms together, check the
+two behaviours on constructed scenes, and check that the simulation never hands a law the same step's
+announcements.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tests.core.test_law_capture_one import HULLS, PARAMS, _at
+from tugswarm.core.field_params import FieldParams
+from tugswarm.core.geometry import Hull
+from tugswarm.core.law_capture import CaptureLaw
+from tugswarm.core.law_capture_one import capture_announcement_of_one, capture_velocity_of_one
+from tugswarm.core.law_capture_relay import Announcements
+from tugswarm.core.laws import velocity_of_one
+from tugswarm.core.swarm import SwarmParams, random_starts, simulate
+
+TOL = 1e-9
+RECT = Hull.rectangle(3.0, 1.5)  # fleet10's barge
+TUGS = FieldParams(ds=1.5, dmin=0.2, nu=5000.0, kappa=2.0, k=0.15, workspace_radius=8.0, robot_radius=0.25)
+LAW = CaptureLaw()
+LAWS = {"default": LAW, "limited": CaptureLaw(speed_limit_mps=0.3), "wide": CaptureLaw(lane_factor=1.6, verify_slack=0.5),
+        "no-parity": CaptureLaw(sweep_by_parity=False, approach_height=np.inf)}
+
+
+def _pairs(a: Announcements, rows) -> list[tuple[float | None, float | None]]:
+    """The one-robot form's input: per row ``(ccw, cw)``, None where nothing is announced."""
+    return [(float(a.s_ccw[j]) if a.ok_ccw[j] else None, float(a.s_cw[j]) if a.ok_cw[j] else None) for j in rows]
+
+
+def _chain(s_own: float, chain: list[float], law: CaptureLaw = LAW) -> tuple[np.ndarray, np.ndarray]:
+    """A free robot in the lane above arc coordinate ``s_own`` of fleet10's barge and attached robots at ``chain``."""
+    rho, lane = TUGS.robot_radius, law.spacing(TUGS)[2]
+    world = np.array([_at(RECT, s_own, rho + lane)] + [_at(RECT, s, rho + 0.01) for s in chain])
+    return world, np.array([False] + [True] * len(chain))
+
+
+def test_a_free_robot_takes_a_point_it_cannot_verify_that_a_neighbour_announces() -> None:
+    # a chain of five tugs on the top edge (s 4.6-7.44 of 9.0); the free robot above its middle sees both free
+    # ends of the chain 2.18 and 2.22 of arc away, beyond what it can verify with its 2 m range
+    world, att = _chain(6.02, [4.6, 5.31, 6.02, 6.73, 7.44])
+    heard = LAW.announce(world, att, RECT, TUGS)
+    assert heard.ok_ccw.tolist() == [False, False, False, False, False, True]  # the chain's ends, outwards
+    assert heard.ok_cw.tolist() == [False, True, False, False, False, False]
+    blind = LAW.plan(world, att, RECT, TUGS)
+    assert not blind.verified_right[0] and not blind.verified_left[0] and blind.delta[0] == 1e300  # sweeps
+    plan = LAW.plan(world, att, RECT, TUGS, announcements=heard)
+    nearest = heard.s_ccw[5] - 6.02  # 2.18 counter-clockwise, against 2.22 clockwise
+    assert plan.relayed[0] and abs(plan.delta[0] - nearest) < TOL
+    assert abs(plan.delta[0] - plan.x_right[0]) < TOL  # it is the far end the robot saw but could not verify
+    trace: dict = {}
+    one = capture_velocity_of_one(LAW, world[0], world[1:], att[1:], RECT, TUGS, trace, announcements=_pairs(heard, range(1, 6)))
+    assert trace["relayed"] and abs(trace["delta"] - plan.delta[0]) < TOL
+    np.testing.assert_allclose(one, LAW.velocities(world, att, RECT, TUGS, announcements=heard)[0], rtol=0.0, atol=TOL)
+    # without the relay the announcements are not heard
+    off = CaptureLaw(relay=False)
+    assert off.announce(world, att, RECT, TUGS) is None and off.announcement_of_one(world[1], world[2:], att[2:], RECT, TUGS) == (None, None)
+    np.testing.assert_array_equal(off.velocities(world, att, RECT, TUGS, announcements=heard), off.velocities(world, att, RECT, TUGS))
+    assert off.plan(world, att, RECT, TUGS, announcements=heard).delta[0] == 1e300
+
+
+def test_an_announced_point_blocked_in_the_own_view_is_not_taken() -> None:
+    # the chain's end at s = 6.73 announces the free point 7.434 (heard one state period late); meanwhile a
+    # robot lower than the listener commits at the corner vertex (s = 7.5) and blocks that point, in view of the
+    # listener (1.95 m away) but not yet in the announcement
+    world, att = _chain(6.02, [4.6, 5.31, 6.02, 6.73])
+    made = LAW.announce(world, att, RECT, TUGS)
+    assert made.ok_ccw[4] and abs(made.s_ccw[4] - 7.434) < TOL
+    only = Announcements(np.append(made.s_ccw, 0.0), np.zeros(6), np.array([False] * 4 + [True, False]), np.zeros(6, dtype=bool))
+    late = np.array([-1.5 - 0.27, 0.75 + 0.27])  # in the corner's cone, clearance 0.13 < claim height 0.44
+    now, att_now = np.vstack([world, late]), np.append(att, False)
+    plan = LAW.plan(now, att_now, RECT, TUGS, announcements=only)
+    fallback = LAW.plan(now, att_now, RECT, TUGS)
+    assert not plan.relayed[0] and plan.delta[0] == fallback.delta[0] == 1e300  # the robot's own blind sweep
+    # before the late robot came, the same announcement was taken
+    assert LAW.plan(world, att, RECT, TUGS, announcements=only.take(np.arange(5))).relayed[0]
+    trace: dict = {}
+    u = capture_velocity_of_one(LAW, now[0], now[1:], att_now[1:], RECT, TUGS, trace, announcements=_pairs(only, range(1, 6)))
+    assert not trace["relayed"] and trace["delta"] == 1e300
+    np.testing.assert_allclose(u, LAW.velocities(now, att_now, RECT, TUGS, announcements=only)[0], rtol=0.0, atol=TOL)
+
+
+def _world(seed: int, hull: Hull, params: FieldParams, law: CaptureLaw) -> tuple[np.ndarray, np.ndarray]:
+    """Chains of attached robots with gaps, committed robots and robots in the lane, from a seed."""
+    rng = np.random.default_rng(seed)
+    rho = params.robot_radius
+    _, pitch, lane, claim = law.spacing(params)
+    s, pts, att = rng.uniform(0.0, hull.perimeter), [], []
+    for _ in range(int(rng.integers(2, 9))):
+        s += pitch * (rng.uniform(1.0, 1.2) if rng.random() < 0.7 else rng.uniform(1.5, 3.5))
+        pts.append(_at(hull, s, rho + rng.uniform(0.0, 0.03)))
+        att.append(True)
+    span = s - pitch
+    for _ in range(int(rng.integers(1, 6))):
+        h = rng.uniform(0.1, 0.9) * claim if rng.random() < 0.3 else rng.uniform(0.6, 2.2) * lane
+        pts.append(_at(hull, span + rng.uniform(-2.0, 2.0) * pitch * 3, rho + h))
+        att.append(False)
+    return np.array(pts), np.array(att)
+
+
+def _check_announcements(law: CaptureLaw, world: np.ndarray, att: np.ndarray, hull: Hull, params: FieldParams) -> Announcements:
+    made = law.announce(world, att, hull, params)
+    per = hull.perimeter
+    for k in np.flatnonzero(att):
+        others = np.delete(np.arange(len(world)), k)
+        one = capture_announcement_of_one(law, world[k], world[others], att[others], hull, params)
+        for side, (s_b, ok_b) in enumerate(((made.s_ccw[k], made.ok_ccw[k]), (made.s_cw[k], made.ok_cw[k]))):
+            assert (one[side] is not None) == bool(ok_b), f"robot {k} side {side}: one-robot {one[side]}, batch {ok_b}"
+            if ok_b:
+                assert 0.0 <= s_b < per and abs((one[side] - s_b + 0.5 * per) % per - 0.5 * per) < TOL
+    assert not (made.ok_ccw[~att].any() or made.ok_cw[~att].any())  # free robots announce nothing
+    return made
+
+
+@settings(derandomize=True, max_examples=120, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(sorted(HULLS)), st.sampled_from(sorted(PARAMS)), st.sampled_from(sorted(LAWS)))
+def test_both_forms_agree_on_announcements_and_on_the_velocity_that_hears_them(seed, hull, params, law) -> None:
+    _agree(seed, HULLS[hull], PARAMS[params], LAWS[law])
+
+
+def _agree(seed: int, hull: Hull, params: FieldParams, law: CaptureLaw) -> list[bool]:
+    """Every announcement and every free robot's velocity, one-robot form against batch; which free robots took one."""
+    world, att = _world(seed, hull, params, law)
+    heard = _check_announcements(law, world, att, hull, params)
+    took = []
+    for i in np.flatnonzero(~att):  # each free robot as row 0 (never attached), hearing the others
+        order = np.concatenate(([i], np.delete(np.arange(len(world)), i)))
+        pos, flags, ann = world[order], att[order], heard.take(order)
+        with np.errstate(divide="ignore"):
+            batch = law.velocities(pos, flags, hull, params, announcements=ann)[0]
+        plan = law.plan(pos, flags, hull, params, announcements=ann)
+        trace: dict = {}
+        one = capture_velocity_of_one(law, pos[0], pos[1:], flags[1:], hull, params, trace, announcements=_pairs(ann, range(1, len(pos))))
+        assert trace["relayed"] == bool(plan.relayed[0]), f"seed {seed}: relayed {trace['relayed']} vs {plan.relayed[0]}"
+        assert abs(trace["delta"] - plan.delta[0]) < TOL or trace["delta"] == plan.delta[0], f"seed {seed}: delta"
+        np.testing.assert_allclose(one, batch, rtol=0.0, atol=TOL, err_msg=f"seed {seed} robot {i}")
+        via = velocity_of_one(law, pos[0], pos[1:], flags[1:], hull, params, None, _pairs(ann, range(1, len(pos))))
+        np.testing.assert_array_equal(via, np.asarray(one))  # laws.velocity_of_one hands them over
+        took.append(bool(plan.relayed[0]))
+    return took
+
+
+def test_the_seeded_sweep_reaches_the_relay_and_its_refusals() -> None:
+    """The agreement above means something only if the sweep takes announcements, and also refuses some."""
+    took = [t for seed in range(40) for t in _agree(seed, RECT, TUGS, LAW)]
+    assert sum(took) >= 5 and len(took) - sum(took) >= 5, f"relayed {sum(took)} of {len(took)}"
+
+
+class _Recording:
+    """The real capture law, recording what simulate asks it to announce and what it then hears."""
+
+    def __init__(self, law: CaptureLaw) -> None:
+        self.law, self.name = law, law.name
+        self.made: list[tuple[int, Announcements]] = []
+        self.heard: list[Announcements | None] = []
+
+    def announce(self, *args, **kwargs):
+        made = self.law.announce(*args, **kwargs)
+        self.made.append((len(self.heard) + 1, made))  # the step it is made at (velocities not called yet)
+        return made
+
+    def velocities(self, *args, announcements=None, **kwargs):
+        self.heard.append(announcements)
+        return self.law.velocities(*args, announcements=announcements, **kwargs)
+
+
+def test_the_simulation_hears_announcements_one_state_period_late() -> None:
+    starts = random_starts(np.random.default_rng(3), 1, 6, RECT, TUGS, radii_m=(1.8, 2.6))[0]
+    sim = SwarmParams(dt_s=0.05, horizon_s=6.0, capture_tolerance_m=0.05, speed_limit_mps=0.3)
+    rec = _Recording(LAW)
+    simulate(starts, RECT, TUGS, rec, sim)
+    assert [step for step, _ in rec.made][:4] == [1, 3, 5, 7]  # every 0.1 s, from that step's state
+    made = dict(rec.made)
+    assert rec.heard[0] is None and rec.heard[1] is None  # nothing heard before 0.1 s have passed
+    for step, heard in enumerate(rec.heard[2:], start=3):
+        source = max(k for k in made if k <= step - 2)  # made at least 2 steps (0.1 s) before
+        assert heard is not None and np.array_equal(heard.s_ccw, made[source].s_ccw)
+        assert np.array_equal(heard.ok_ccw, made[source].ok_ccw) and np.array_equal(heard.ok_cw, made[source].ok_cw)
+    assert any(h.ok_ccw.any() or h.ok_cw.any() for h in rec.heard[2:])  # someone attached and announced
+    # announcements never heard (delay beyond the horizon): the law without its relay, exactly
+    far = SwarmParams(dt_s=0.05, horizon_s=6.0, capture_tolerance_m=0.05, speed_limit_mps=0.3, announce_delay_s=1e6)
+    a = simulate(starts, RECT, TUGS, LAW, far)
+    b = simulate(starts, RECT, TUGS, CaptureLaw(relay=False), far)
+    np.testing.assert_array_equal(a.final_positions, b.final_positions)

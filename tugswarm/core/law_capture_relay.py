@@ -1,0 +1,175 @@
+"""The ``capture`` law's one-hop relay, batch form: what attached robots announce, and who takes it.
+
+A robot in the lane that verifies no free end of its own blocked arc searches blind (docs/capture.md §2 L,
+§5): it sees ``ds`` of a hull many times longer. An attached robot, which holds still on the hull, sees the
+hull beside it; with the relay (:attr:`CaptureLaw.relay <tugswarm.core.law_capture.CaptureLaw.relay>`) it
+*announces* the nearest free landing point on each side of itself that it verifies from its own view
+(:func:`announce`), and a free robot with no verified end of its own takes, instead of its blind choice,
+the nearest point announced by a neighbour within its range that is not blocked in its own view
+(:func:`relayed_offsets`). One hop: an announcement is the announcer's own observation, never forwarded.
+
+The announcer's view: its own position and its neighbours within ``neighbour_range``. Every attached or
+committed neighbour (clearance below the claim height) blocks, whatever the order (a free robot's order
+``(e_j, j) < (e_i, i)`` would not apply to an attached announcer, which lands nowhere), and so does the
+announcer itself. From the own blocked arc it hops over chained arcs to the nearest free points both ways
+and announces each one it verifies (``sees_blockers`` from its own position, as a free robot verifies an
+end).
+
+Announcements are arc coordinates (counter-clockwise from vertex 0, in ``[0, perimeter)``) with validity
+flags: what a tug-state payload carries (``TugState.relay_ccw_m``/``relay_cw_m``). A daemon hears them one
+state period late; the study uses the announcements of a past step likewise
+(:class:`tugswarm.core.swarm.SwarmParams` ``announce_period_s``/``announce_delay_s``).
+``law_capture_one.py`` has the one-robot forms (:func:`~tugswarm.core.law_capture_one.capture_announcement_of_one`
+and the listener inside ``capture_velocity_of_one``); tests/core/test_law_capture_relay.py checks that the
+two agree. Pure: numpy only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tugswarm.core.field_batch import neighbour_pairs
+from tugswarm.core.field_params import FieldParams
+from tugswarm.core.geometry import Hull
+from tugswarm.core.law_capture_arcs import END_SLACK_M, arc_coordinates, blocked_half_widths, sees_blockers
+
+if TYPE_CHECKING:
+    from tugswarm.core.law_capture import CaptureLaw
+
+__all__ = ["Announcements", "announce", "relayed_offsets", "END_SLACK_M"]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Announcements:
+    """Per robot (arrays of length M): the announced free points, arc coordinates [m] and validity.
+
+    An invalid entry's coordinate is 0.0 (never NaN: it goes on the wire). Only attached robots announce.
+    """
+
+    s_ccw: NDArray[np.float64]
+    s_cw: NDArray[np.float64]
+    ok_ccw: NDArray[np.bool_]
+    ok_cw: NDArray[np.bool_]
+
+    @staticmethod
+    def none(n: int) -> "Announcements":
+        """Nothing announced by any of ``n`` robots."""
+        return Announcements(np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
+
+    def __len__(self) -> int:
+        return len(self.s_ccw)
+
+    def take(self, rows: NDArray[np.int64]) -> "Announcements":
+        """The announcements of ``rows``, in that order."""
+        return Announcements(self.s_ccw[rows], self.s_cw[rows], self.ok_ccw[rows], self.ok_cw[rows])
+
+    def put(self, rows: NDArray[np.int64], other: "Announcements") -> "Announcements":
+        """A copy with ``rows`` replaced by ``other`` (same length as ``rows``)."""
+        out = Announcements(self.s_ccw.copy(), self.s_cw.copy(), self.ok_ccw.copy(), self.ok_cw.copy())
+        out.s_ccw[rows], out.s_cw[rows], out.ok_ccw[rows], out.ok_cw[rows] = other.s_ccw, other.s_cw, other.ok_ccw, other.ok_cw
+        return out
+
+
+def _hop(x: NDArray[np.float64], bm: NDArray[np.int64], lo: NDArray[np.float64], hi: NDArray[np.float64],
+         right: bool) -> NDArray[np.float64]:
+    """From ``x`` (per robot), hop over the chained open arcs ``(lo, hi)`` of robot ``bm`` to a free point."""
+    x = x.copy()
+    for _ in range(len(bm) + 1):  # each arc covers at most once (x passes its end)
+        cover = (lo < x[bm]) & (x[bm] < hi)
+        if not cover.any():
+            break
+        if right:
+            np.maximum.at(x, bm[cover], hi[cover])
+        else:
+            np.minimum.at(x, bm[cover], lo[cover])
+    return x
+
+
+def announce(law: "CaptureLaw", positions: NDArray[np.float64], attached: NDArray[np.bool_], hull: Hull,
+             params: FieldParams, groups: NDArray[np.int64] | None = None) -> Announcements:
+    """What every attached robot announces from its own view (module doc); free robots announce nothing."""
+    p = np.asarray(positions, dtype=float).reshape(-1, 2)
+    att = np.asarray(attached, dtype=bool).reshape(-1)
+    n = len(p)
+    out = Announcements.none(n)
+    if not att.any():
+        return out
+    rho = params.robot_radius
+    _, landing, _, claim = law.spacing(params)
+    perimeter = hull.perimeter
+    proj = hull.closest_boundary_points(p)
+    sd = proj.signed_distance
+    e = sd - rho
+    s, edge, offset = arc_coordinates(hull, proj.point, proj.on_edge, proj.index)
+    ahead, behind = blocked_half_widths(hull, edge, offset, proj.point, landing)
+    if groups is None:
+        pi, pj, _, _, _ = neighbour_pairs(p, params)
+    else:
+        from tugswarm.core.laws import grouped_pairs  # here: laws.py imports the capture law at its end
+
+        pi, pj, _, _, _ = grouped_pairs(p, np.asarray(groups, dtype=np.int64), params)
+    me, ot = np.concatenate((pi, pj)), np.concatenate((pj, pi))
+    sel = att[me] & (att[ot] | (e[ot] < claim))
+    bm, bo = me[sel], ot[sel]
+    rel = np.mod(s[bo] - s[bm] + 0.5 * perimeter, perimeter) - 0.5 * perimeter
+    lo, hi = rel - behind[bo], rel + ahead[bo]
+    # the announcer blocks its own projection: start from the ends of its own arc
+    x_ccw = _hop(np.where(att, ahead, 0.0), bm, lo, hi, True)
+    x_cw = _hop(np.where(att, -behind, 0.0), bm, lo, hi, False)
+    rows = np.flatnonzero(att)
+    height = law.verify_slack * claim
+    reach = params.neighbour_range
+    nrm, sdr, sr = proj.normal[rows], sd[rows], s[rows]
+    ok_ccw = sees_blockers(hull, nrm, sdr, sr, x_ccw[rows], +1, landing, rho, height, reach)
+    ok_cw = sees_blockers(hull, nrm, sdr, sr, x_cw[rows], -1, landing, rho, height, reach)
+    out.ok_ccw[rows], out.ok_cw[rows] = ok_ccw, ok_cw
+    out.s_ccw[rows] = np.where(ok_ccw, np.mod(sr + x_ccw[rows], perimeter), 0.0)
+    out.s_cw[rows] = np.where(ok_cw, np.mod(sr + x_cw[rows], perimeter), 0.0)
+    return out
+
+
+def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int64], ot: NDArray[np.int64],
+                    heard: Announcements, bm: NDArray[np.int64], lo: NDArray[np.float64],
+                    hi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(M,) per robot the arc offset of the nearest announced point it may take; NaN where there is none.
+
+    Args:
+        s: (M,) the robots' arc coordinates.
+        me, ot: directed neighbour pairs (listener, announcer) within range (the plan's, free listeners).
+        heard: (M,) the announcements the listeners have (a past step's: module doc).
+        bm, lo, hi: each listener's blocked arcs ``(lo, hi)``, relative to its own projection.
+
+    An announced point strictly inside one of the listener's own blocked arcs (beyond
+    :data:`END_SLACK_M`) is taken in its view, so dropped. The nearest of the rest wins; of two at the
+    same distance either way, the counter-clockwise one.
+    """
+    n = len(s)
+    cand_i, cand_x = [], []
+    for s_ann, ok in ((heard.s_ccw, heard.ok_ccw), (heard.s_cw, heard.ok_cw)):
+        m = ok[ot]
+        cand_i.append(me[m])
+        cand_x.append(np.mod(s_ann[ot[m]] - s[me[m]] + 0.5 * perimeter, perimeter) - 0.5 * perimeter)
+    ci, cx = np.concatenate(cand_i), np.concatenate(cand_x)
+    best = np.full(n, np.nan)
+    if len(ci) == 0:
+        return best
+    if len(bm):  # drop the candidates inside one of their listener's blocked arcs
+        order = np.argsort(bm, kind="stable")
+        first = np.searchsorted(bm[order], ci, side="left")
+        count = np.searchsorted(bm[order], ci, side="right") - first
+        rep = np.repeat(np.arange(len(ci)), count)
+        within = np.arange(len(rep)) - np.repeat(np.cumsum(count) - count, count)
+        arc = order[first[rep] + within]
+        inside = (lo[arc] + END_SLACK_M < cx[rep]) & (cx[rep] < hi[arc] - END_SLACK_M)
+        taken = np.zeros(len(ci), dtype=bool)
+        taken[rep[inside]] = True
+        ci, cx = ci[~taken], cx[~taken]
+    dist = np.full(n, np.inf)
+    np.minimum.at(dist, ci, np.abs(cx))
+    nearest = np.abs(cx) == dist[ci]
+    np.fmax.at(best, ci[nearest], cx[nearest])  # fmax: NaN (none yet) loses to any value
+    return best
