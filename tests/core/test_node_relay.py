@@ -1,0 +1,101 @@
+"""The capture law's relay through the daemon's core: an attached tug announces in its state, a free one hears.
+
+TugCore computes its own announcement from its own view (its neighbours within range) while ATTACHED and
+puts it in the TugState it publishes (tug-state v2 on the wire); it hands the neighbours' announcements,
+which came with their states, to the law's one-robot form (node -> control.compute -> velocity_of_one).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tests.helpers import Loop, ScriptedVehicle, make_config, published
+from tugswarm.codec import payloads
+from tugswarm.core.commands import PublishKind
+from tugswarm.core.events import Received
+from tugswarm.core.law_capture import CaptureLaw
+from tugswarm.core.law_capture_one import capture_announcement_of_one
+from tugswarm.core.messages import Phase as WirePhase
+from tugswarm.core.messages import TugState
+from tugswarm.core.modes import Phase
+from tugswarm.core.node import TugCore
+
+CFG = make_config(controller__law="capture")  # the demo barge: 2 m x 0.7 m (perimeter 5.4 m), range 2 m
+
+
+def _attached_state(t: float, seq: int, tug_id: str, x: float, y: float,
+                    relay: tuple[float | None, float | None] = (None, None)) -> TugState:
+    return TugState(tug_id=tug_id, seq=seq, t=t, x_m=x, y_m=y, vx_mps=0.0, vy_mps=0.0, cov_xx_m2=1e-4, cov_xy_m2=0.0,
+                    cov_yy_m2=1e-4, yaw_rad=0.0, phase=WirePhase.ATTACHED, attached=True, relay_ccw_m=relay[0],
+                    relay_cw_m=relay[1])
+
+
+def test_an_attached_tug_announces_what_it_verifies_and_a_free_one_announces_nothing() -> None:
+    loop = Loop(TugCore(CFG, "tug1"), ScriptedVehicle(CFG, 0.0, 0.85, yaw=-math.pi / 2))  # 0.25 m off the top edge
+    loop.start()
+    approach = published(loop.run(1.0), PublishKind.STATE)
+    assert loop.core.phase is Phase.APPROACH and all(m.relay_ccw_m is None and m.relay_cw_m is None for m in approach)
+    assert all(payloads.encode(m)[0] == 1 for m in approach)  # as before v2: nothing announced
+    states = published(loop.run(20.0), PublishKind.STATE)
+    assert loop.core.phase is Phase.ATTACHED
+    last = states[-1]
+    # it docked at the north-east corner (the grasp ascent: vertex (1, 0.35), arc coordinate 0.7); alone, it
+    # announces the point D along the top edge, which it verifies, and not the one round the next corner
+    assert last.attached and last.relay_ccw_m is not None
+    _, landing, _, _ = loop.core.law.spacing(CFG.field)
+    assert abs(last.relay_ccw_m - (0.7 + landing)) < 1e-9
+    ctl = loop.core.control
+    assert ctl is not None
+    expected = capture_announcement_of_one(loop.core.law, ctl.body_position_m, np.zeros((0, 2)), np.zeros(0, dtype=bool),
+                                           CFG.hull, CFG.field)
+    assert (last.relay_ccw_m, last.relay_cw_m) == expected
+    wire = payloads.encode(last)
+    back = payloads.decode("tug-state", wire)  # (float32 velocities, covariances and yaw on the wire)
+    assert wire[0] == 2 and (back.relay_ccw_m, back.relay_cw_m, back.attached) == (last.relay_ccw_m, None, True)
+    # without the relay nothing is announced
+    off = Loop(TugCore(make_config(controller__law="capture", controller__law_options={"relay": False}), "tug1"),
+               ScriptedVehicle(CFG, 0.0, 0.85, yaw=-math.pi / 2))
+    off.start()
+    quiet = published(off.run(21.0), PublishKind.STATE)
+    assert off.core.phase is Phase.ATTACHED and all(m.relay_ccw_m is None and m.relay_cw_m is None for m in quiet)
+
+
+def _chain() -> list[tuple[str, float, float]]:
+    """Attached tugs along the demo barge's top edge and round both top corners (test_capture_identity's
+    blind scene): a tug in the lane above sees no landing point it can verify."""
+    y = 0.35 + 0.25 + 0.01
+    xs = np.arange(-1.0, 1.01, 0.704)
+    return [(f"c{k}", float(x), y) for k, x in enumerate(xs)] + [("ce", 1.26, 0.55), ("cw", -1.26, 0.55)]
+
+
+def test_a_free_tug_steers_by_an_announcement_it_hears_with_a_neighbour_state() -> None:
+    law = CaptureLaw()
+    chain = _chain()
+    pts = np.array([(x, y) for _, x, y in chain])
+    lane = law.spacing(CFG.field)[2]
+    own = np.array([0.0, 0.6 + lane])
+    plan = law.plan(np.vstack([own, pts]), np.array([False] + [True] * len(pts)), CFG.hull, CFG.field)
+    assert not (plan.verified_right[0] or plan.verified_left[0])  # blind
+    # the tug round the east corner tells of the free point clockwise beyond the chain, round the south-east
+    # corner, which tug1 sees (its x_left) but cannot verify
+    cw = float((plan.s[0] + plan.x_left[0]) % CFG.hull.perimeter)
+
+    def states(relay: bool):
+        def extra(t: float, k: int) -> list:
+            return [Received(t=t, message=_attached_state(t, k + 1, i, x, y, (None, cw) if relay and i == "ce" else (None, None)),
+                             key_id=i) for i, x, y in chain]
+        return extra
+
+    seen = {}
+    for relay in (False, True):
+        loop = Loop(TugCore(CFG, "tug1"), ScriptedVehicle(CFG, *own, yaw=math.pi), extra=states(relay))
+        loop.start()
+        loop.run(0.3)
+        ctl = loop.core.control
+        assert ctl is not None and ctl.neighbours_used == len(chain)
+        seen[relay] = ctl.field_velocity_mps
+    # tug1 (fleet index 0) sweeps blind counter-clockwise (-x over the top edge); told of the free point down
+    # the east edge it heads there instead (+x)
+    assert seen[False][0] < -0.1 and seen[True][0] > 0.1
