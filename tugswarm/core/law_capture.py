@@ -41,8 +41,14 @@ This law keeps the paper's three goals in the paper's order but gives each its o
    stretch replaces a much poorer chain end (:attr:`CaptureLaw.vertex_gain`), and a disc landing at a vertex
    turns round it to the contact farthest from the origin (:attr:`CaptureLaw.corner_steer`).
 
+**Relay** (:attr:`CaptureLaw.relay`, ``law_capture_relay.py``): attached robots announce the nearest free
+landing points beside them that they verify; a blocked robot that verifies no free end of its own takes the
+nearest announced point of a neighbour in range that its own view does not show taken, instead of searching
+blind. Announcements are heard late (a past step's in the study, a neighbour's last tug state in the daemon).
+
 Decentralised: robot ``i`` uses its own position and the positions (and attached flags, when known;
-without them attached robots still block, by their clearance) of the robots within ``neighbour_range``;
+without them attached robots still block, by their clearance) of the robots within ``neighbour_range``,
+and what those robots announced;
 ties in the order are broken by index, and the robot number's parity sets the sweep direction. A robot's
 number is its row within its group, except that :attr:`CaptureLaw.own_index` numbers row 0: the daemon
 evaluates its own tug as row 0 and builds its law with ``own_index`` = the tug's index in the fleet config's

@@ -1,0 +1,28 @@
+"""How the relay's delay costs time (docs/capture.md §5.1): python relay_lag.py SCENARIO TRIALS PERIOD_S DELAY_S
+
+The capture law as configured (relay on), seed 1, the scenario config's own settings, except that the
+announcements are made every PERIOD_S and heard DELAY_S later (SwarmParams.announce_period_s /
+announce_delay_s; the study's defaults 0.1 / 0.1 are a daemon's state period; at least one step). Prints
+capture rate, collision trials, min clearance, t/bound median [q10, q90], q/q* median, q10, min."""
+import dataclasses, sys, time
+import numpy as np
+from tugswarm.config import load_config
+from tugswarm.study import start_positions, swarm_params, summarise
+from tugswarm.core.grasp import optimal_grasp
+from tugswarm.core.swarm import simulate
+scen, trials, period, delay = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
+cfg = load_config(f"configs/scenarios/{scen}.toml")
+starts = start_positions(cfg, trials, 1)
+sim = dataclasses.replace(swarm_params(cfg), announce_period_s=period, announce_delay_s=delay)
+q_opt = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin, cfg.field.robot_radius).q
+law = cfg.controller.build_law()
+t0 = time.process_time()
+res = simulate(starts, cfg.hull, cfg.field, law, sim)
+tr, rb = res.attached.shape
+groups = np.repeat(np.arange(tr), rb) if tr > 1 else None
+fv = law.velocities(res.final_positions.reshape(-1, 2), res.attached.reshape(-1), cfg.hull, cfg.field, groups)
+row = summarise("capture", res, starts, cfg, q_opt, sim, fv.reshape(tr, rb, 2))
+tb, q = row.get("time_to_grasp_over_bound") or {}, row.get("q_ratio") or {}
+print(f"{scen:9s} period {period:g} delay {delay:g} relay {law.relay} cap {row['capture_rate']:.4f} coll {row['collisions']} "
+      f"clr {row['min_pair_clearance']:.3f} t/b {tb.get('median', 0):.2f} [{tb.get('q10', 0):.2f}, {tb.get('q90', 0):.2f}] "
+      f"q {q.get('median'):.3f} q10 {q.get('q10'):.3f} min {q.get('min'):.3f} cpu {time.process_time() - t0:.0f}", flush=True)
