@@ -29,7 +29,7 @@ RECT = Hull.rectangle(3.0, 1.5)  # fleet10's barge
 TUGS = FieldParams(ds=1.5, dmin=0.2, nu=5000.0, kappa=2.0, k=0.15, workspace_radius=8.0, robot_radius=0.25)
 LAW = CaptureLaw()
 LAWS = {"default": LAW, "limited": CaptureLaw(speed_limit_mps=0.3), "wide": CaptureLaw(lane_factor=1.6, verify_slack=0.5),
-        "no-parity": CaptureLaw(sweep_by_parity=False, approach_height=np.inf)}
+        "no-parity": CaptureLaw(sweep_by_parity=False, approach_height=np.inf), "no-hop": CaptureLaw(relay_hop=False)}
 
 
 def _pairs(a: Announcements, rows) -> list[tuple[float | None, float | None]]:
@@ -68,7 +68,7 @@ def test_a_free_robot_takes_a_point_it_cannot_verify_that_a_neighbour_announces(
     assert off.plan(world, att, RECT, TUGS, announcements=heard).delta[0] == 1e300
 
 
-def test_an_announced_point_blocked_in_the_own_view_is_not_taken() -> None:
+def test_an_announced_point_blocked_in_the_own_view_is_not_taken_as_it_is() -> None:
     # the chain's end at s = 6.73 announces the free point 7.434 (heard one state period late); meanwhile a
     # robot lower than the listener commits at the corner vertex (s = 7.5) and blocks that point, in view of the
     # listener (1.95 m away) but not yet in the announcement
@@ -78,15 +78,24 @@ def test_an_announced_point_blocked_in_the_own_view_is_not_taken() -> None:
     only = Announcements(np.append(made.s_ccw, 0.0), np.zeros(6), np.array([False] * 4 + [True, False]), np.zeros(6, dtype=bool))
     late = np.array([-1.5 - 0.27, 0.75 + 0.27])  # in the corner's cone, clearance 0.13 < claim height 0.44
     now, att_now = np.vstack([world, late]), np.append(att, False)
-    plan = LAW.plan(now, att_now, RECT, TUGS, announcements=only)
-    fallback = LAW.plan(now, att_now, RECT, TUGS)
-    assert not plan.relayed[0] and plan.delta[0] == fallback.delta[0] == 1e300  # the robot's own blind sweep
-    # before the late robot came, the same announcement was taken
+    # before the late robot came, the announcement was taken as it is
     assert LAW.plan(world, att, RECT, TUGS, announcements=only.take(np.arange(5))).relayed[0]
-    trace: dict = {}
-    u = capture_velocity_of_one(LAW, now[0], now[1:], att_now[1:], RECT, TUGS, trace, announcements=_pairs(only, range(1, 6)))
-    assert not trace["relayed"] and trace["delta"] == 1e300
-    np.testing.assert_allclose(u, LAW.velocities(now, att_now, RECT, TUGS, announcements=only)[0], rtol=0.0, atol=TOL)
+    fallback = LAW.plan(now, att_now, RECT, TUGS)
+    assert fallback.delta[0] == 1e300  # nothing heard: the robot's own blind sweep
+    # relay_hop=False: the taken point is dropped, and with nothing else heard the robot sweeps blind
+    no_hop = CaptureLaw(relay_hop=False)
+    plan = no_hop.plan(now, att_now, RECT, TUGS, announcements=only)
+    assert not plan.relayed[0] and plan.delta[0] == 1e300
+    # the default: it hops on, counter-clockwise as announced, past the late robot's blocked arc (7.5 +- D) to
+    # the next point free in its own view, 8.204, its own far end, which it could not verify itself
+    hop = LAW.plan(now, att_now, RECT, TUGS, announcements=only)
+    assert hop.relayed[0] and not hop.verified_right[0] and abs(hop.delta[0] - (7.5 + 0.704 - 6.02)) < TOL
+    assert abs(hop.delta[0] - hop.x_right[0]) < TOL
+    for law, expect in ((no_hop, 1e300), (LAW, hop.delta[0])):
+        trace: dict = {}
+        u = capture_velocity_of_one(law, now[0], now[1:], att_now[1:], RECT, TUGS, trace, announcements=_pairs(only, range(1, 6)))
+        assert trace["relayed"] == (law is LAW) and abs(trace["delta"] - expect) < TOL
+        np.testing.assert_allclose(u, law.velocities(now, att_now, RECT, TUGS, announcements=only)[0], rtol=0.0, atol=TOL)
 
 
 def _world(seed: int, hull: Hull, params: FieldParams, law: CaptureLaw) -> tuple[np.ndarray, np.ndarray]:
@@ -151,7 +160,7 @@ def _agree(seed: int, hull: Hull, params: FieldParams, law: CaptureLaw) -> list[
 
 def test_the_seeded_sweep_reaches_the_relay_and_its_refusals() -> None:
     """The agreement above means something only if the sweep takes announcements, and also refuses some."""
-    took = [t for seed in range(40) for t in _agree(seed, RECT, TUGS, LAW)]
+    took = [t for seed in range(40) for law in (LAW, LAWS["no-hop"]) for t in _agree(seed, RECT, TUGS, law)]
     assert sum(took) >= 5 and len(took) - sum(took) >= 5, f"relayed {sum(took)} of {len(took)}"
 
 

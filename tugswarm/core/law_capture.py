@@ -161,6 +161,11 @@ class CaptureLaw:
     own takes the nearest announced point not blocked in its view instead of searching blind. The
     announcements come from a past step (:meth:`announce`; the daemon: the neighbours' tug states). False:
     no announcements are made or heard (the law of 970821e)."""
+    relay_hop: bool = True
+    """An announced point that the listener's own view shows taken (the announcement is a state period old):
+    True: hop from it, in the direction it was announced, over the blocked arcs the listener sees to the
+    next point free in its view, and take that; False: drop it (with nothing else heard, the blind choice).
+    (60 trials, announcements 0.1-0.15 s old: crowded 2.27 -> 2.06 times the bound, fleet10 2.10 either way.)"""
     name: str = "capture"
 
     def __post_init__(self) -> None:
@@ -287,7 +292,7 @@ class CaptureLaw:
         blind = np.where(e > self.approach_height * lane, nearer, sweep)
         relayed = np.zeros(n, dtype=bool)
         if self.relay and announcements is not None:  # one hop: a neighbour's verified free point
-            heard = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi)
+            heard = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop)
             relayed = ~free_here & ~ok_r & ~ok_l & ~np.isnan(heard)
             blind = np.where(relayed, heard, blind)
         escape = np.where(go_r, x_right, np.where(ok_l, x_left, blind))

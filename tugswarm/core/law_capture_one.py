@@ -313,14 +313,20 @@ def capture_announcement_of_one(law: CaptureLaw, own: Any, neighbours: Any, neig
 
 
 def _relayed(s0: float, perimeter: float, heard: list[tuple[float | None, float | None]],
-             arcs: list[tuple[float, float]]) -> float | None:
-    """``law_capture_relay.relayed_offsets`` for one robot: the nearest announced point not blocked in its view."""
+             arcs: list[tuple[float, float]], hop: bool) -> float | None:
+    """``law_capture_relay.relayed_offsets`` for one robot: the nearest announced point free in its view
+    (with ``hop``, a taken one moved on past the arcs it sees, in the direction it was announced)."""
     best: float | None = None
     for pair in heard:
-        for s_ann in pair:
+        for up, s_ann in zip((True, False), pair):
             if s_ann is None:
                 continue
             x = (s_ann - s0 + 0.5 * perimeter) % perimeter - 0.5 * perimeter
+            for _ in range(len(arcs) + 1 if hop else 0):
+                ends = [hi if up else lo for lo, hi in arcs if lo + END_SLACK_M < x < hi - END_SLACK_M]
+                if not ends:
+                    break
+                x = max(x, max(ends)) if up else min(x, min(ends))
             if any(lo + END_SLACK_M < x < hi - END_SLACK_M for lo, hi in arcs):
                 continue
             if best is None or abs(x) < abs(best) or (abs(x) == abs(best) and x > best):
@@ -410,7 +416,7 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
             delta = x_left
             stretch = (max((hi for _, hi in arcs if hi <= x_left), default=-math.inf), x_left)
         else:
-            relay = _relayed(s0, perimeter, heard, arcs) if heard else None
+            relay = _relayed(s0, perimeter, heard, arcs, law.relay_hop) if heard else None
             if relay is not None:  # one hop: a neighbour's verified free point (law_capture_relay.py)
                 delta, relayed = relay, True
             elif e > law.approach_height * lane:

@@ -7,6 +7,9 @@ hull beside it; with the relay (:attr:`CaptureLaw.relay <tugswarm.core.law_captu
 (:func:`announce`), and a free robot with no verified end of its own takes, instead of its blind choice,
 the nearest point announced by a neighbour within its range that is not blocked in its own view
 (:func:`relayed_offsets`). One hop: an announcement is the announcer's own observation, never forwarded.
+An announced point the listener sees taken meanwhile (announcements are a state period old) is moved on,
+in the direction it was announced, past the blocked arcs the listener sees (:attr:`CaptureLaw.relay_hop
+<tugswarm.core.law_capture.CaptureLaw.relay_hop>`; without it the point is dropped).
 
 The announcer's view: its own position and its neighbours within ``neighbour_range``. Every attached or
 committed neighbour (clearance below the claim height) blocks, whatever the order (a free robot's order
@@ -134,7 +137,7 @@ def announce(law: "CaptureLaw", positions: NDArray[np.float64], attached: NDArra
 
 def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int64], ot: NDArray[np.int64],
                     heard: Announcements, bm: NDArray[np.int64], lo: NDArray[np.float64],
-                    hi: NDArray[np.float64]) -> NDArray[np.float64]:
+                    hi: NDArray[np.float64], hop: bool = True) -> NDArray[np.float64]:
     """(M,) per robot the arc offset of the nearest announced point it may take; NaN where there is none.
 
     Args:
@@ -144,26 +147,37 @@ def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int
         bm, lo, hi: each listener's blocked arcs ``(lo, hi)``, relative to its own projection.
 
     An announced point strictly inside one of the listener's own blocked arcs (beyond
-    :data:`END_SLACK_M`) is taken in its view, so dropped. The nearest of the rest wins; of two at the
-    same distance either way, the counter-clockwise one.
+    :data:`END_SLACK_M`) has been taken since it was announced, as far as the listener sees: with ``hop``
+    the listener hops from it, in the direction it was announced (counter-clockwise for a ``ccw`` point),
+    over the blocked arcs it sees to the next point free in its view (what the announcer will announce a
+    state period later, if it verifies it); without, the point is dropped. The nearest of the rest wins;
+    of two at the same distance either way, the counter-clockwise one.
     """
     n = len(s)
-    cand_i, cand_x = [], []
-    for s_ann, ok in ((heard.s_ccw, heard.ok_ccw), (heard.s_cw, heard.ok_cw)):
+    cand_i, cand_x, cand_up = [], [], []
+    for s_ann, ok, up in ((heard.s_ccw, heard.ok_ccw, True), (heard.s_cw, heard.ok_cw, False)):
         m = ok[ot]
         cand_i.append(me[m])
         cand_x.append(np.mod(s_ann[ot[m]] - s[me[m]] + 0.5 * perimeter, perimeter) - 0.5 * perimeter)
-    ci, cx = np.concatenate(cand_i), np.concatenate(cand_x)
+        cand_up.append(np.full(len(cand_i[-1]), up))
+    ci, cx, cup = np.concatenate(cand_i), np.concatenate(cand_x), np.concatenate(cand_up)
     best = np.full(n, np.nan)
     if len(ci) == 0:
         return best
-    if len(bm):  # drop the candidates inside one of their listener's blocked arcs
+    if len(bm):  # the listener's blocked arcs round each candidate: pairs (candidate rep, arc)
         order = np.argsort(bm, kind="stable")
         first = np.searchsorted(bm[order], ci, side="left")
         count = np.searchsorted(bm[order], ci, side="right") - first
         rep = np.repeat(np.arange(len(ci)), count)
         within = np.arange(len(rep)) - np.repeat(np.cumsum(count) - count, count)
         arc = order[first[rep] + within]
+        for _ in range(len(arc) + 1 if hop else 0):  # hop beyond taken points (each round passes an arc)
+            cover = (lo[arc] + END_SLACK_M < cx[rep]) & (cx[rep] < hi[arc] - END_SLACK_M)
+            if not cover.any():
+                break
+            up, down = cover & cup[rep], cover & ~cup[rep]
+            np.maximum.at(cx, rep[up], hi[arc[up]])
+            np.minimum.at(cx, rep[down], lo[arc[down]])
         inside = (lo[arc] + END_SLACK_M < cx[rep]) & (cx[rep] < hi[arc] - END_SLACK_M)
         taken = np.zeros(len(ci), dtype=bool)
         taken[rep[inside]] = True
