@@ -75,27 +75,26 @@ def test_a_free_tug_steers_by_an_announcement_it_hears_with_a_neighbour_state() 
     chain = _chain()
     pts = np.array([(x, y) for _, x, y in chain])
     lane = law.spacing(CFG.field)[2]
-    own = np.array([0.0, 0.6 + lane])
+    own = np.array([0.2, 0.6 + 1.6 * lane])  # approaching, above the lane: it aims at the nearer free end it sees
     plan = law.plan(np.vstack([own, pts]), np.array([False] + [True] * len(pts)), CFG.hull, CFG.field)
-    assert not (plan.verified_right[0] or plan.verified_left[0])  # blind
-    # the tug round the east corner tells of the free point clockwise beyond the chain, round the south-east
-    # corner, which tug1 sees (its x_left) but cannot verify
-    cw = float((plan.s[0] + plan.x_left[0]) % CFG.hull.perimeter)
+    assert not (plan.verified_right[0] or plan.verified_left[0]) and plan.delta[0] == plan.x_left[0]  # east (+x)
+    # the tug at x = -0.296 tells of the free point counter-clockwise beyond the chain (west), which tug1 sees
+    # (its x_right) but cannot verify: heard, it is the only verified point known, and tug1 heads west
+    ccw = float((plan.s[0] + plan.x_right[0]) % CFG.hull.perimeter)
+    teller = chain[1][0]
 
     def states(relay: bool):
         def extra(t: float, k: int) -> list:
-            return [Received(t=t, message=_attached_state(t, k + 1, i, x, y, (None, cw) if relay and i == "ce" else (None, None)),
+            return [Received(t=t, message=_attached_state(t, k + 1, i, x, y, (ccw, None) if relay and i == teller else (None, None)),
                              key_id=i) for i, x, y in chain]
         return extra
 
     seen = {}
     for relay in (False, True):
-        loop = Loop(TugCore(CFG, "tug1"), ScriptedVehicle(CFG, *own, yaw=math.pi), extra=states(relay))
+        loop = Loop(TugCore(CFG, "tug1"), ScriptedVehicle(CFG, *own, yaw=-math.pi / 2), extra=states(relay))
         loop.start()
         loop.run(0.3)
         ctl = loop.core.control
-        assert ctl is not None and ctl.neighbours_used == len(chain)
+        assert ctl is not None and ctl.neighbours_used == len(chain) - 1  # the west corner's tug: out of range
         seen[relay] = ctl.field_velocity_mps
-    # tug1 (fleet index 0) sweeps blind counter-clockwise (-x over the top edge); told of the free point down
-    # the east edge it heads there instead (+x)
-    assert seen[False][0] < -0.1 and seen[True][0] > 0.1
+    assert seen[False][0] > 0.05 and seen[True][0] < -0.05

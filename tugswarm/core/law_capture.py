@@ -292,7 +292,10 @@ class CaptureLaw:
         blind = np.where(e > self.approach_height * lane, nearer, sweep)
         relayed = np.zeros(n, dtype=bool)
         if self.relay and announcements is not None:  # one hop: a neighbour's verified free point
-            heard = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop)
+            # in the lane only points in the own sweep direction (a robot that turned for a point the other
+            # way could leave its announcer's range and turn back: a 2-step cycle seen at the ship's bow)
+            side = np.where(e > self.approach_height * lane, 0.0, np.sign(np.broadcast_to(sweep, (n,))))
+            heard = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop, side)
             relayed = ~free_here & ~ok_r & ~ok_l & ~np.isnan(heard)
             blind = np.where(relayed, heard, blind)
         escape = np.where(go_r, x_right, np.where(ok_l, x_left, blind))

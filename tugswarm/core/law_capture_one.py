@@ -313,7 +313,7 @@ def capture_announcement_of_one(law: CaptureLaw, own: Any, neighbours: Any, neig
 
 
 def _relayed(s0: float, perimeter: float, heard: list[tuple[float | None, float | None]],
-             arcs: list[tuple[float, float]], hop: bool) -> float | None:
+             arcs: list[tuple[float, float]], hop: bool, side: float) -> float | None:
     """``law_capture_relay.relayed_offsets`` for one robot: the nearest announced point free in its view
     (with ``hop``, a taken one moved on past the arcs it sees, in the direction it was announced)."""
     best: float | None = None
@@ -328,6 +328,8 @@ def _relayed(s0: float, perimeter: float, heard: list[tuple[float | None, float 
                     break
                 x = max(x, max(ends)) if up else min(x, min(ends))
             if any(lo + END_SLACK_M < x < hi - END_SLACK_M for lo, hi in arcs):
+                continue
+            if side != 0.0 and x != 0.0 and _sign(x) != side:  # in the lane: the own sweep side only
                 continue
             if best is None or abs(x) < abs(best) or (abs(x) == abs(best) and x > best):
                 best = x
@@ -416,14 +418,16 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
             delta = x_left
             stretch = (max((hi for _, hi in arcs if hi <= x_left), default=-math.inf), x_left)
         else:
-            relay = _relayed(s0, perimeter, heard, arcs, law.relay_hop) if heard else None
+            number = 0 if law.own_index is None else law.own_index
+            sweep = -_BIG if law.sweep_by_parity and number % 2 == 1 else _BIG  # counter-clockwise if even
+            side = 0.0 if e > law.approach_height * lane else _sign(sweep)
+            relay = _relayed(s0, perimeter, heard, arcs, law.relay_hop, side) if heard else None
             if relay is not None:  # one hop: a neighbour's verified free point (law_capture_relay.py)
                 delta, relayed = relay, True
             elif e > law.approach_height * lane:
                 delta = x_right if x_right <= -x_left else x_left
-            else:  # the own sweep: counter-clockwise if row 0's robot number is even
-                number = 0 if law.own_index is None else law.own_index
-                delta = -_BIG if law.sweep_by_parity and number % 2 == 1 else _BIG
+            else:  # the own sweep
+                delta = sweep
     if stretch is not None and law.vertex_gain is not None and not math.isinf(delta):
         delta = _better_vertex(g, s0, delta, stretch, params.neighbour_range, law.vertex_gain,
                                (n0x, n0y, sd, landing, rho, law.verify_slack * claim))

@@ -137,7 +137,8 @@ def announce(law: "CaptureLaw", positions: NDArray[np.float64], attached: NDArra
 
 def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int64], ot: NDArray[np.int64],
                     heard: Announcements, bm: NDArray[np.int64], lo: NDArray[np.float64],
-                    hi: NDArray[np.float64], hop: bool = True) -> NDArray[np.float64]:
+                    hi: NDArray[np.float64], hop: bool = True,
+                    side: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
     """(M,) per robot the arc offset of the nearest announced point it may take; NaN where there is none.
 
     Args:
@@ -150,8 +151,10 @@ def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int
     :data:`END_SLACK_M`) has been taken since it was announced, as far as the listener sees: with ``hop``
     the listener hops from it, in the direction it was announced (counter-clockwise for a ``ccw`` point),
     over the blocked arcs it sees to the next point free in its view (what the announcer will announce a
-    state period later, if it verifies it); without, the point is dropped. The nearest of the rest wins;
-    of two at the same distance either way, the counter-clockwise one.
+    state period later, if it verifies it); without, the point is dropped. ``side`` (M,): +1 / -1 keeps
+    only the points counter-clockwise / clockwise of the listener (its sweep direction), 0 either (None:
+    0 for all). The nearest of the rest wins; of two at the same distance either way, the
+    counter-clockwise one.
     """
     n = len(s)
     cand_i, cand_x, cand_up = [], [], []
@@ -182,6 +185,9 @@ def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int
         taken = np.zeros(len(ci), dtype=bool)
         taken[rep[inside]] = True
         ci, cx = ci[~taken], cx[~taken]
+    if side is not None:  # only points on the listener's own side (0: either, and a point right here)
+        keep = (side[ci] == 0.0) | (np.sign(cx) == side[ci]) | (cx == 0.0)
+        ci, cx = ci[keep], cx[keep]
     dist = np.full(n, np.inf)
     np.minimum.at(dist, ci, np.abs(cx))
     nearest = np.abs(cx) == dist[ci]
