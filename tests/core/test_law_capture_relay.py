@@ -27,9 +27,11 @@ from tugswarm.core.swarm import SwarmParams, random_starts, simulate
 TOL = 1e-9
 RECT = Hull.rectangle(3.0, 1.5)  # fleet10's barge
 TUGS = FieldParams(ds=1.5, dmin=0.2, nu=5000.0, kappa=2.0, k=0.15, workspace_radius=8.0, robot_radius=0.25)
-LAW = CaptureLaw()
-LAWS = {"default": LAW, "limited": CaptureLaw(speed_limit_mps=0.3), "wide": CaptureLaw(lane_factor=1.6, verify_slack=0.5),
-        "no-parity": CaptureLaw(sweep_by_parity=False, approach_height=np.inf), "no-hop": CaptureLaw(relay_hop=False)}
+LAW = CaptureLaw(relay=True)
+LAWS = {"relay": LAW, "limited": CaptureLaw(relay=True, speed_limit_mps=0.3),
+        "wide": CaptureLaw(relay=True, lane_factor=1.6, verify_slack=0.5),
+        "no-parity": CaptureLaw(relay=True, sweep_by_parity=False, approach_height=np.inf),
+        "no-hop": CaptureLaw(relay=True, relay_hop=False), "own-side": CaptureLaw(relay=True, relay_own_side=True)}
 
 
 def _pairs(a: Announcements, rows) -> list[tuple[float | None, float | None]]:
@@ -61,7 +63,18 @@ def test_a_free_robot_takes_a_point_it_cannot_verify_that_a_neighbour_announces(
     one = capture_velocity_of_one(LAW, world[0], world[1:], att[1:], RECT, TUGS, trace, announcements=_pairs(heard, range(1, 6)))
     assert trace["relayed"] and abs(trace["delta"] - plan.delta[0]) < TOL
     np.testing.assert_allclose(one, LAW.velocities(world, att, RECT, TUGS, announcements=heard)[0], rtol=0.0, atol=TOL)
-    # without the relay the announcements are not heard
+    # relay_own_side: in the lane only points in the robot's own sweep direction; a robot numbered 1 sweeps
+    # clockwise, so it takes the clockwise end (2.22 away) instead of the nearer counter-clockwise one
+    for law, expect in ((CaptureLaw(relay=True, own_index=1), nearest),
+                        (CaptureLaw(relay=True, relay_own_side=True, own_index=1), heard.s_cw[1] - 6.02),
+                        (CaptureLaw(relay=True, relay_own_side=True), nearest)):
+        side = law.plan(world, att, RECT, TUGS, announcements=heard)
+        assert side.relayed[0] and abs(side.delta[0] - expect) < TOL
+        tr: dict = {}
+        capture_velocity_of_one(law, world[0], world[1:], att[1:], RECT, TUGS, tr, announcements=_pairs(heard, range(1, 6)))
+        assert abs(tr["delta"] - expect) < TOL
+    # without the relay (the default) the announcements are not heard
+    assert not CaptureLaw().relay
     off = CaptureLaw(relay=False)
     assert off.announce(world, att, RECT, TUGS) is None and off.announcement_of_one(world[1], world[2:], att[2:], RECT, TUGS) == (None, None)
     np.testing.assert_array_equal(off.velocities(world, att, RECT, TUGS, announcements=heard), off.velocities(world, att, RECT, TUGS))
@@ -83,7 +96,7 @@ def test_an_announced_point_blocked_in_the_own_view_is_not_taken_as_it_is() -> N
     fallback = LAW.plan(now, att_now, RECT, TUGS)
     assert fallback.delta[0] == 1e300  # nothing heard: the robot's own blind sweep
     # relay_hop=False: the taken point is dropped, and with nothing else heard the robot sweeps blind
-    no_hop = CaptureLaw(relay_hop=False)
+    no_hop = CaptureLaw(relay=True, relay_hop=False)
     plan = no_hop.plan(now, att_now, RECT, TUGS, announcements=only)
     assert not plan.relayed[0] and plan.delta[0] == 1e300
     # the default: it hops on, counter-clockwise as announced, past the late robot's blocked arc (7.5 +- D) to
@@ -160,7 +173,7 @@ def _agree(seed: int, hull: Hull, params: FieldParams, law: CaptureLaw) -> list[
 
 def test_the_seeded_sweep_reaches_the_relay_and_its_refusals() -> None:
     """The agreement above means something only if the sweep takes announcements, and also refuses some."""
-    took = [t for seed in range(40) for law in (LAW, LAWS["no-hop"]) for t in _agree(seed, RECT, TUGS, law)]
+    took = [t for seed in range(40) for law in (LAW, LAWS["no-hop"], LAWS["own-side"]) for t in _agree(seed, RECT, TUGS, law)]
     assert sum(took) >= 5 and len(took) - sum(took) >= 5, f"relayed {sum(took)} of {len(took)}"
 
 

@@ -22,7 +22,7 @@ from tugswarm.core.messages import TugState
 from tugswarm.core.modes import Phase
 from tugswarm.core.node import TugCore
 
-CFG = make_config(controller__law="capture")  # the demo barge: 2 m x 0.7 m (perimeter 5.4 m), range 2 m
+CFG = make_config(controller__law="capture", controller__law_options={"relay": True})  # the demo barge: 2 m x 0.7 m (perimeter 5.4 m), range 2 m
 
 
 def _attached_state(t: float, seq: int, tug_id: str, x: float, y: float,
@@ -71,7 +71,7 @@ def _chain() -> list[tuple[str, float, float]]:
 
 
 def test_a_free_tug_steers_by_an_announcement_it_hears_with_a_neighbour_state() -> None:
-    law = CaptureLaw()
+    law = CaptureLaw(relay=True)
     chain = _chain()
     pts = np.array([(x, y) for _, x, y in chain])
     lane = law.spacing(CFG.field)[2]

@@ -155,17 +155,25 @@ class CaptureLaw:
     """The robot number of row 0 (its sweep parity): a daemon's own tug, evaluated as row 0 of its batch,
     passes its index in the fleet config (:meth:`for_robot`). None: row 0 is robot 0 of its group, like every
     other row numbered by its place in its group (the study's trials)."""
-    relay: bool = True
+    relay: bool = False
     """One-hop relay (``law_capture_relay.py``, docs/capture.md §2 L): attached robots announce the nearest
     free landing points beside them that they verify, and a blocked robot that verifies no free end of its
     own takes the nearest announced point not blocked in its view instead of searching blind. The
-    announcements come from a past step (:meth:`announce`; the daemon: the neighbours' tug states). False:
-    no announcements are made or heard (the law of 970821e)."""
+    announcements come from a past step (:meth:`announce`; the daemon: the neighbours' tug states). Off by
+    default: 1000 trials per scenario (docs/capture-study.md) cut the median time to grasp everywhere
+    (crowded 2.82 -> 2.08 x the bound, fleet10 2.63 -> 2.14, fleet50 3.12 -> 2.82) but 2 of 1000 ship
+    trials never grasped (a robot alternating between announcers, :attr:`relay_own_side`). False: no
+    announcements are made or heard (the law of 970821e)."""
     relay_hop: bool = True
     """An announced point that the listener's own view shows taken (the announcement is a state period old):
     True: hop from it, in the direction it was announced, over the blocked arcs the listener sees to the
     next point free in its view, and take that; False: drop it (with nothing else heard, the blind choice).
     (60 trials, announcements 0.1-0.15 s old: crowded 2.27 -> 2.06 times the bound, fleet10 2.10 either way.)"""
+    relay_own_side: bool = False
+    """With the relay, a robot in the lane takes only announced points in its own sweep direction (above the
+    lane, either way). It ends the alternation that left 2 of 1000 ship trials ungrasped (a robot heard a
+    point on one side, then an announcer on the other at the edge of its range, every other step) but
+    gives back most of the relay's gain (60 trials: crowded 2.06 -> 2.73, fleet10 2.10 -> 2.52)."""
     name: str = "capture"
 
     def __post_init__(self) -> None:
@@ -294,7 +302,8 @@ class CaptureLaw:
         if self.relay and announcements is not None:  # one hop: a neighbour's verified free point
             # in the lane only points in the own sweep direction (a robot that turned for a point the other
             # way could leave its announcer's range and turn back: a 2-step cycle seen at the ship's bow)
-            side = np.where(e > self.approach_height * lane, 0.0, np.sign(np.broadcast_to(sweep, (n,))))
+            side = (np.where(e > self.approach_height * lane, 0.0, np.sign(np.broadcast_to(sweep, (n,))))
+                    if self.relay_own_side else None)
             heard = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop, side)
             relayed = ~free_here & ~ok_r & ~ok_l & ~np.isnan(heard)
             blind = np.where(relayed, heard, blind)

@@ -420,7 +420,7 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
         else:
             number = 0 if law.own_index is None else law.own_index
             sweep = -_BIG if law.sweep_by_parity and number % 2 == 1 else _BIG  # counter-clockwise if even
-            side = 0.0 if e > law.approach_height * lane else _sign(sweep)
+            side = 0.0 if e > law.approach_height * lane or not law.relay_own_side else _sign(sweep)
             relay = _relayed(s0, perimeter, heard, arcs, law.relay_hop, side) if heard else None
             if relay is not None:  # one hop: a neighbour's verified free point (law_capture_relay.py)
                 delta, relayed = relay, True
