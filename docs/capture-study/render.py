@@ -16,6 +16,8 @@ from pathlib import Path
 from tugswarm.config import load_config
 from tugswarm.study import _table
 
+LABELS = {"capture-relay": "capture+relay", "capture-relay-own-side": "capture+relay+own-side"}
+"""Row files of the capture law run with options (file tag -> the name shown)."""
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
@@ -54,10 +56,13 @@ def main() -> int:
                "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for scenario in order:
         rows, metas = [], []
-        for path in sorted(groups[scenario], key=lambda p: (p.name.split(".")[1] != "paper", p.name)):
+        for path in sorted(groups[scenario], key=lambda p: (p.name.split(".")[1] != "paper",
+                                                             p.name.split(".")[1] != "capture", p.name)):
             tag = path.name.split(".")[1]
             for r in load(path):
-                if tag != r["law"]:
+                if tag in LABELS:  # the capture law with options (see the meta's note)
+                    r["law"] = LABELS[tag]
+                elif tag != r["law"]:
                     r["law"] = f"{r['law']}*"  # an older law commit, kept for comparison (see the meta)
                 rows.append(r)
             meta = path.with_name(path.name.replace(".jsonl", ".meta"))
