@@ -185,6 +185,8 @@ class Observer:
         self.view = FleetView()
         self.phases: list[tuple[float, str, str, str]] = []
         """(monotonic time, tug id, phase, reason) at every change seen."""
+        self.stamped_phases: list[tuple[float, str, str]] = []
+        """(the status's own stamp: the tug's sim time, tug id, phase) at every change seen."""
         self.first_attached: dict[str, float] = {}
         """SITL sim time at which each tug was first seen attached in the ground truth."""
         self.max_incidents = 0
@@ -198,6 +200,7 @@ class Observer:
         for tug_id, st in self.view.status.items():
             if before.get(tug_id) != (st.phase, st.reason):
                 self.phases.append((now, tug_id, st.phase.name, st.reason))
+                self.stamped_phases.append((st.t, tug_id, st.phase.name))
         truth = self.view.truth
         if truth is not None:
             self.max_incidents = max(self.max_incidents, truth.incidents)

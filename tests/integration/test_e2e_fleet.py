@@ -110,15 +110,19 @@ def test_a_neighbour_killed_within_ds_makes_the_others_hold_and_say_why(fleet) -
         obs.wait(lambda v: _all(v, ids, "APPROACH"), 60, "every tug approaching")
         time.sleep(0.5)
         f.procs["tug2"].popen.send_signal(signal.SIGKILL)
-        t_kill = time.monotonic()
-        took = obs.wait(lambda v: _all(v, ["tug1", "tug3"], "FAULT"), 10, "tug1 and tug3 holding")
-        print(f"\nneighbour SIGKILL -> both others in FAULT (HOLD) after {took:.2f} s wall")
-        assert took < 1.5
+        obs.wait(lambda v: _all(v, ["tug1", "tug3"], "FAULT"), 10, "tug1 and tug3 holding")
+        # In sim time (a loaded machine slows the SITL, and the daemons follow its clock, so a wall-clock
+        # bound would test the machine): each declares tug2 gone when its liveliness token is deleted
+        # (measured: 0.1-0.2 sim s after its last state) or at the latest once that state is
+        # neighbour_s old, within a few 10 Hz control periods.
+        last_state_t = obs.view.state["tug2"].t
+        timeout = obs.config.timeouts.neighbour_s
         for i in ("tug1", "tug3"):
             st = obs.view.status[i]
             assert "neighbour tug2 silent within ds" in st.reason and st.health & 8, (i, st)
-            firsts = [t for t, tug, phase, _ in obs.phases if tug == i and phase == "FAULT" and t >= t_kill]
-            assert firsts and firsts[0] - t_kill < 1.5
+            fault_t = min(t for t, tug, phase in obs.stamped_phases if tug == i and phase == "FAULT" and t > last_state_t)
+            print(f"\n{i}: FAULT {fault_t - last_state_t:.2f} sim s after tug2's last state (timeout {timeout} s)")
+            assert 0.0 < fault_t - last_state_t <= timeout + 0.5
         assert f.procs["tug2"].popen.wait(5) == -signal.SIGKILL
         assert obs.view.alive.get("tug/tug2") is False
     finally:
