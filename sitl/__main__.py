@@ -30,7 +30,8 @@ def _parse_param(text: str) -> tuple[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sitl", description=__doc__.splitlines()[0])
+    from tugswarm.cli import help_description
+    parser = argparse.ArgumentParser(prog="python -m sitl", description=help_description(__doc__))
     parser.add_argument("config", help="fleet TOML (e.g. configs/demo.toml)")
     parser.add_argument("--speed", type=float, default=1.0, help="sim seconds per wall second; 0 = unpaced")
     parser.add_argument("--seed", type=int, default=None, help="override fleet.seed (noise, current)")

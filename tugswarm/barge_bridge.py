@@ -168,7 +168,8 @@ class BargeBridge:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry (see the module doc)."""
-    parser = argparse.ArgumentParser(prog="tugswarm barge", description=__doc__.split("\n\n")[0])
+    from tugswarm.cli import help_description
+    parser = argparse.ArgumentParser(prog="tugswarm barge", description=help_description(__doc__))
     parser.add_argument("config", help="fleet config (TOML)")
     parser.add_argument("--log-dir", default=None, help="run directory (DIR/barge/telemetry.tlog)")
     parser.add_argument("--clock", choices=CLOCKS, default="monotonic", help="as tugswarm tug --clock")

@@ -7,9 +7,10 @@ matplotlib, and a broken optional part cannot break the others.
 from __future__ import annotations
 
 import importlib
+import re
 import sys
 
-__all__ = ["main", "SUBCOMMANDS"]
+__all__ = ["main", "SUBCOMMANDS", "help_description"]
 
 # name -> ("module:function", one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -25,6 +26,15 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("tugswarm.paper:main", "reproduce the paper's figures (fig6, fig8)"),
     "study": ("tugswarm.study:main", "Monte Carlo study of the control laws over random starts"),
 }
+
+
+def help_description(doc: str | None) -> str:
+    """A module docstring's first paragraph as ``--help`` text: the reST markup (````literal````, roles,
+    `` `reference` ``) that reads well in the source and the docs, taken out for the terminal."""
+    first = (doc or "").strip().split("\n\n")[0]
+    first = re.sub(r":[a-z]+:`([^`]*)`", r"\1", first)
+    first = re.sub(r"``([^`]*)``", r"\1", first)
+    return " ".join(re.sub(r"`([^`]*)`", r"\1", first).split())
 
 
 def _usage() -> str:

@@ -383,7 +383,8 @@ def _default_log_dir(config: FleetConfig, config_path: str) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry (see the module doc)."""
-    parser = argparse.ArgumentParser(prog="tugswarm tug", description=__doc__.split("\n\n")[0])
+    from tugswarm.cli import help_description
+    parser = argparse.ArgumentParser(prog="tugswarm tug", description=help_description(__doc__))
     parser.add_argument("config", help="fleet config (TOML)")
     parser.add_argument("--id", required=True, help="this tug's id in the config")
     parser.add_argument("--log-dir", default=None,

@@ -137,7 +137,8 @@ def finish_run(run_dir: Path, cfg: FleetConfig, launch: dict[str, Any], out: Tex
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tugswarm launch", description=__doc__.split("\n\n")[0],
+    from tugswarm.cli import help_description
+    p = argparse.ArgumentParser(prog="tugswarm launch", description=help_description(__doc__),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("config", nargs="?", default=None, help="fleet TOML (default: the embedded demo)")
     p.add_argument("--speed", type=float, default=1.0, help="sim seconds per wall second (live SITL), default 1")

@@ -172,7 +172,8 @@ def send_command(bus: Any, config: FleetConfig, kind: FleetCommandKind, *, targe
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry (see the module doc)."""
-    parser = argparse.ArgumentParser(prog="tugswarm fleet", description=__doc__.split("\n\n")[0])
+    from tugswarm.cli import help_description
+    parser = argparse.ArgumentParser(prog="tugswarm fleet", description=help_description(__doc__))
     parser.add_argument("action", choices=(*_KINDS, "status"))
     parser.add_argument("config", help="fleet config (TOML)")
     parser.add_argument("--tug", default="", help="address one tug (default: the whole fleet)")

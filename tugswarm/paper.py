@@ -179,7 +179,8 @@ def run_figure(name: str, cfg: FleetConfig, out: Path, *, horizon_s: float | Non
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="tugswarm paper", description=__doc__.splitlines()[0])
+    from tugswarm.cli import help_description
+    parser = argparse.ArgumentParser(prog="tugswarm paper", description=help_description(__doc__))
     parser.add_argument("figure", choices=sorted(FIGURES))
     parser.add_argument("--out", default=None, help="output directory (default: runs/paper-<figure>)")
     parser.add_argument("--config", default=None, help="scenario config (default: configs/<figure>.toml)")

@@ -265,7 +265,8 @@ def find_logs(target: str | Path, tug_ids: list[str] | None = None) -> list[Path
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tugswarm replay", description=__doc__.split("\n\n")[0],
+    from tugswarm.cli import help_description
+    p = argparse.ArgumentParser(prog="tugswarm replay", description=help_description(__doc__),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run directory (or one mission .mcap)")
     p.add_argument("--tug", action="append", metavar="ID", help="only this tug (repeatable)")

@@ -42,7 +42,8 @@ def format_summary(summary: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="tugswarm report", description=__doc__.splitlines()[0])
+    from tugswarm.cli import help_description
+    parser = argparse.ArgumentParser(prog="tugswarm report", description=help_description(__doc__))
     parser.add_argument("run_dir", metavar="RUN_DIR")
     parser.add_argument("--json", action="store_true", help="print summary.json itself")
     parser.add_argument("--recompute", action="store_true", help="recompute the summary from the run's files")

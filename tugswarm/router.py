@@ -58,7 +58,8 @@ def run_router(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry: ``[CONFIG] [--listen EP]... [--connect EP]... [--lease-ms MS]``."""
-    parser = argparse.ArgumentParser(prog="tugswarm router", description=__doc__.split("\n\n")[0])
+    from tugswarm.cli import help_description
+    parser = argparse.ArgumentParser(prog="tugswarm router", description=help_description(__doc__))
     parser.add_argument("config", nargs="?", help="fleet config (TOML); gives the endpoint and the lease")
     parser.add_argument("--listen", action="append", default=[], help="endpoint, e.g. tcp/127.0.0.1:17447")
     parser.add_argument("--connect", action="append", default=[], help="another router's endpoint")

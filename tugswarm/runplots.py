@@ -170,7 +170,8 @@ def make_figures(run_dir: str | Path, config: Any | None = None) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="tugswarm plot", description=__doc__.splitlines()[0])
+    from tugswarm.cli import help_description
+    parser = argparse.ArgumentParser(prog="tugswarm plot", description=help_description(__doc__))
     parser.add_argument("run_dir", metavar="RUN_DIR")
     args = parser.parse_args(argv)
     try:

@@ -211,7 +211,8 @@ def _table(rows: list[dict[str, Any]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="tugswarm study", description=__doc__.splitlines()[0])
+    from tugswarm.cli import help_description
+    parser = argparse.ArgumentParser(prog="tugswarm study", description=help_description(__doc__))
     parser.add_argument("config", help="fleet configuration (TOML) with a [kinematic] section")
     parser.add_argument("--trials", type=int, default=100, help="random starts (default 100)")
     parser.add_argument("--seed", type=int, default=None, help="seed of the starts (default: fleet.seed)")
