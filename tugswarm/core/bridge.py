@@ -35,7 +35,7 @@ import numpy as np
 from tugswarm import __version__
 from tugswarm.core import vehicle as vh
 from tugswarm.core.commands import LogRecord
-from tugswarm.core.estimator import EstimatorParams, OwnEstimator, Verdict
+from tugswarm.core.estimator import EstimatorParams, OwnEstimator
 from tugswarm.core.events import InputDropped, Tick
 from tugswarm.core.frames import compass_to_yaw, geodetic_to_enu, wrap_pi
 from tugswarm.core.health import Counters
@@ -136,20 +136,12 @@ class BridgeCore:
             self.counters.add("dropped", f"{event.channel}:{event.reason}")
         return []
 
-    def _count(self, verdict: Verdict, what: str) -> None:
-        if verdict is Verdict.GATED:
-            self.counters.add("rejected", f"{what}:gated")
-        elif verdict is Verdict.OUT_OF_ORDER:
-            self.counters.add("stale", f"{what}:out_of_order")
-        elif verdict is Verdict.RESET:
-            self.counters.add("rejected", f"{what}:reset")
-
     def _heading(self, t: float, yaw_rad: float, yaw_rate_radps: float | None) -> None:
         if not math.isfinite(yaw_rad) or (yaw_rate_radps is not None and not math.isfinite(yaw_rate_radps)):
             self.counters.add("rejected", "heading:nan")
             return
         verdict = self.own.update_heading(t, yaw_rad, yaw_rate_radps)
-        self._count(verdict, "heading")
+        self.counters.add_verdict(verdict, "heading")
         if verdict.used:
             self._heading_t = t if self._heading_t is None else max(self._heading_t, t)
 
@@ -167,7 +159,7 @@ class BridgeCore:
             return  # the tracker's EKF dead-reckoning without GPS is not a fix
         h_acc = self._gps.h_acc_m if self._gps is not None else None
         verdict = self.own.update_fix(ev.t, np.array([x, y]), np.array([vx, vy]), h_acc)
-        self._count(verdict, "fix")
+        self.counters.add_verdict(verdict, "fix")
         if verdict.used:
             self._fix_t = ev.t if self._fix_t is None else max(self._fix_t, ev.t)
             if not self._attitude_seen and ev.heading_rad is not None:

@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from tugswarm.core.kalman import Verdict
 from tugswarm.core.messages import Health
 
 if TYPE_CHECKING:
@@ -59,6 +60,16 @@ class Counters:
         self._totals[kind] += 1
         name = f"{kind}.{key}"
         self._keys[name] = self._keys.get(name, 0) + 1
+
+    def add_verdict(self, verdict: Verdict, what: str) -> None:
+        """Count what a filter said of one measurement of ``what`` (``own``, ``heading``, ``barge``...):
+        refused by the gate, or a restart after refusals, as ``rejected``; older than the filter, ``stale``."""
+        if verdict is Verdict.GATED:
+            self.add("rejected", f"{what}:gated")
+        elif verdict is Verdict.OUT_OF_ORDER:
+            self.add("stale", f"{what}:out_of_order")
+        elif verdict is Verdict.RESET:
+            self.add("rejected", f"{what}:reset")
 
     def total(self, kind: str) -> int:
         return self._totals[kind]

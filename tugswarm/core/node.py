@@ -31,7 +31,7 @@ from tugswarm import __version__
 from tugswarm.core import vehicle as vh
 from tugswarm.core.commands import Command, LogRecord, Publish, PublishKind
 from tugswarm.core.control import ControlOutput, ControlParams, compute
-from tugswarm.core.estimator import BargeEstimator, EstimatorParams, OwnEstimator, Verdict
+from tugswarm.core.estimator import BargeEstimator, EstimatorParams, OwnEstimator
 from tugswarm.core.events import Event, InputDropped, Liveliness, Received, Tick
 from tugswarm.core.frames import compass_to_yaw, geodetic_to_enu, yaw_to_compass
 from tugswarm.core.health import Condition, Counters, Health, assess, waiting_reason
@@ -132,7 +132,7 @@ class TugCore:
         elif isinstance(event, vh.GlobalPosition):
             self._position(event)
         elif isinstance(event, vh.Attitude):
-            self._count_verdict(self.own.update_heading(event.t, compass_to_yaw(event.yaw_ned_rad), -event.yaw_rate_radps), "heading")
+            self.counters.add_verdict(self.own.update_heading(event.t, compass_to_yaw(event.yaw_ned_rad), -event.yaw_rate_radps), "heading")
             self._attitude_seen = True
         elif isinstance(event, vh.GpsRaw):
             self._gps = event
@@ -153,14 +153,6 @@ class TugCore:
             self.counters.add("dropped", f"{event.channel}:{event.reason}")
         return []
 
-    def _count_verdict(self, verdict: Verdict, what: str) -> None:
-        if verdict is Verdict.GATED:
-            self.counters.add("rejected", f"{what}:gated")
-        elif verdict is Verdict.OUT_OF_ORDER:
-            self.counters.add("stale", f"{what}:out_of_order")
-        elif verdict is Verdict.RESET:
-            self.counters.add("rejected", f"{what}:reset")
-
     def _absurd(self, x: float, y: float, vx: float, vy: float) -> bool:
         return not all(map(math.isfinite, (x, y, vx, vy))) or math.hypot(x, y) > self.tuning.max_distance_m or math.hypot(vx, vy) > self.tuning.max_speed_mps
 
@@ -176,7 +168,7 @@ class TugCore:
             return  # dead reckoning by the autopilot's EKF without GPS: not a fix
         h_acc = self._gps.h_acc_m if self._gps is not None else None
         verdict = self.own.update_fix(ev.t, np.array([x, y]), np.array([ev.vel_east_mps, ev.vel_north_mps]), h_acc)
-        self._count_verdict(verdict, "own")
+        self.counters.add_verdict(verdict, "own")
         if verdict.used:
             self._fix_t = ev.t if self._fix_t is None else max(self._fix_t, ev.t)
             if not self._attitude_seen and ev.heading_rad is not None:
@@ -238,7 +230,7 @@ class TugCore:
                 return
         cov = np.array([[msg.cov_xx_m2, msg.cov_xy_m2, 0.0], [msg.cov_xy_m2, msg.cov_yy_m2, 0.0], [0.0, 0.0, msg.var_yaw_rad2]])
         verdict = self.barge.update_pose(msg.t, np.array([msg.x_m, msg.y_m]), msg.yaw_rad, np.array([msg.vx_mps, msg.vy_mps]), msg.yaw_rate_radps, cov)
-        self._count_verdict(verdict, "barge")
+        self.counters.add_verdict(verdict, "barge")
         if verdict.used:
             self._barge_msg = (msg.seq, msg.t)
 
