@@ -73,7 +73,11 @@ The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b`
    off, then creeps in at ``dock_speed`` (below the magnet's capture speed; the docking cap of 6
    still applies) until the attachment sensor, or the capture tolerance, ends the approach. The
    landing point is the law's (it is where the disc touched, within the clearance band); the push
-   only makes the magnet catch there.
+   only makes the magnet catch there. It turns rather than travels: the bow is ``robot_radius`` ahead
+   of the centre, so pointing it at the closest hull point puts it within the band of the hull, and
+   the centre moves at most the band (3 cm) before the magnet catches. The spacing to neighbours, which
+   the push does not look at, is therefore the law's less at most that (inside the 5 cm spacing
+   tolerance of the demo and study configs).
 
 How it is put on the wire (``VelocitySetpoint``): Rover's velocity + yaw target (type_mask 2535)
 *reverses* (speed negated) whenever the north component ``vx`` is negative, whatever the frame
