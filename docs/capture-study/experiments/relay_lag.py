@@ -1,10 +1,11 @@
-"""How the relay's delay costs time (docs/capture.md §5.1): python relay_lag.py SCENARIO TRIALS PERIOD_S DELAY_S
+"""How the relay's delay costs time (docs/capture.md §5.2): python relay_lag.py SCENARIO TRIALS PERIOD_S DELAY_S [OPTIONS]
 
-The capture law as configured (relay on), seed 1, the scenario config's own settings, except that the
+The capture law as configured plus OPTIONS (JSON law options, default {"relay": true}; the table of §5.2 was
+measured at 8e71582, before relay_hop, so '{"relay": true, "relay_hop": false}' reproduces it), seed 1, the scenario config's own settings, except that the
 announcements are made every PERIOD_S and heard DELAY_S later (SwarmParams.announce_period_s /
 announce_delay_s; the study's defaults 0.1 / 0.1 are a daemon's state period; at least one step). Prints
 capture rate, collision trials, min clearance, t/bound median [q10, q90], q/q* median, q10, min."""
-import dataclasses, sys, time
+import dataclasses, json, sys, time
 import numpy as np
 from tugswarm.config import load_config
 from tugswarm.study import start_positions, swarm_params, summarise
@@ -15,7 +16,7 @@ cfg = load_config(f"configs/scenarios/{scen}.toml")
 starts = start_positions(cfg, trials, 1)
 sim = dataclasses.replace(swarm_params(cfg), announce_period_s=period, announce_delay_s=delay)
 q_opt = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin, cfg.field.robot_radius).q
-law = cfg.controller.build_law()
+law = dataclasses.replace(cfg.controller.build_law(), **json.loads(sys.argv[5] if len(sys.argv) > 5 else '{"relay": true}'))
 t0 = time.process_time()
 res = simulate(starts, cfg.hull, cfg.field, law, sim)
 tr, rb = res.attached.shape
