@@ -359,3 +359,39 @@ def test_once_the_disc_overlaps_the_hull_the_laws_backing_out_does_not_stop_the_
     assert compute(_moving(BESIDE_TOP_LEFT[0], BESIDE_TOP_LEFT[1] - 0.02, 0.0), _barge(), np.zeros((0, 2)), HULL, FIELD,
                    CAPTURE, ControlParams(vmax_mps=0.3, approach_decel_mps2=0.025, dock_speed_mps=0.05,
                                           contact_push_clearance_m=None)).yaw_rad == pytest.approx(math.pi / 2)
+
+
+class _Away:
+    """A batched law that sends every robot straight up (+y, away from the top edge) at a fixed speed."""
+
+    name = "away"
+
+    def __init__(self, speed: float) -> None:
+        self.speed = speed
+
+    def velocities(self, positions, attached, hull, params, groups=None):  # noqa: ANN001, ANN201
+        return np.tile([0.0, self.speed], (len(positions), 1))
+
+
+def test_a_law_climbing_away_from_an_overlap_is_obeyed_only_its_overlap_undo_is_ignored() -> None:
+    overlap = 0.01  # 1 cm of the disc over the long side, 2 cm from the top-left vertex, side-on
+    where = (BESIDE_TOP_LEFT[0], BESIDE_TOP_LEFT[1] - overlap)
+    undo = compute(_moving(*where, 0.0), _barge(), np.zeros((0, 2)), HULL, FIELD, _Away(0.05), DOCK)
+    climb = compute(_moving(*where, 0.0), _barge(), np.zeros((0, 2)), HULL, FIELD, _Away(0.3), DOCK)
+    assert undo.yaw_rad == pytest.approx(-math.pi / 2)  # 0.05 < 0.03 + 5 x 0.01: pushed, bow turned in
+    assert climb.yaw_rad == pytest.approx(math.pi / 2)  # a lane climb: the boat turns to follow the law
+
+
+def test_no_push_beside_a_drifting_barge() -> None:
+    # The barge drifting at 0.05 m/s: the pushed command has no feed-forward, so the law's (plus it) is kept.
+    drifting = _barge(v=(0.05, 0.0))
+    out = compute(_moving(*BESIDE_TOP_LEFT, 0.0), drifting, np.zeros((0, 2)), HULL, FIELD, CAPTURE, DOCK)
+    assert out.speed_mps == pytest.approx(0.05, abs=0.02) and abs(out.yaw_rad) < 0.3  # riding along with it
+
+
+def test_the_push_never_exceeds_vmax() -> None:
+    slow = ControlParams(vmax_mps=0.03, approach_decel_mps2=0.025, dock_speed_mps=0.05)
+    out = compute(_moving(*BESIDE_TOP_LEFT, -math.pi / 2), _barge(), np.zeros((0, 2)), HULL, FIELD, CAPTURE, slow)
+    assert out.valid and out.speed_mps == pytest.approx(0.03)
+    with pytest.raises(ValueError, match="contact_push_clearance_m"):
+        ControlParams(vmax_mps=0.3, contact_push_clearance_m=-0.01)

@@ -71,13 +71,16 @@ The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b`
    there the tug turns its bow to the hull (towards its closest point, ``-n``: at a vertex, the
    vertex itself), in place while its heading is more than ``contact_push_heading_tolerance_rad``
    off, then creeps in at ``dock_speed`` (below the magnet's capture speed; the docking cap of 6
-   still applies) until the attachment sensor, or the capture tolerance, ends the approach. The
-   landing point is the law's (it is where the disc touched, within the clearance band); the push
-   only makes the magnet catch there. It turns rather than travels: the bow is ``robot_radius`` ahead
-   of the centre, so pointing it at the closest hull point puts it within the band of the hull, and
-   the centre moves at most the band (3 cm) before the magnet catches. The spacing to neighbours, which
-   the push does not look at, is therefore the law's less at most that (inside the 5 cm spacing
-   tolerance of the demo and study configs).
+   still applies) until the attachment sensor, or the capture tolerance, ends the approach (not beside
+   a barge whose point under the tug moves: the push has no feed-forward). The tug docks where its
+   disc touched: that is the law's landing point when the law brought it there, but the push reads
+   the law's velocity, not its plan, so a tug the law leaves still at the hull for another reason
+   (held by the safety filter between two neighbours) is docked there too. It turns rather than
+   travels: the bow is ``robot_radius`` ahead of the centre, so pointing it at the closest hull point
+   puts it within the band of the hull, and the centre moves at most the band (3 cm) before the magnet
+   catches, along the hull's normal. Beside neighbours on the same edge that motion keeps the spacing;
+   at a vertex it can close on a neighbour round the corner by up to 3 cm, below what the law itself
+   would keep (the law is not asked).
 
 How it is put on the wire (``VelocitySetpoint``): Rover's velocity + yaw target (type_mask 2535)
 *reverses* (speed negated) whenever the north component ``vx`` is negative, whatever the frame
@@ -150,6 +153,9 @@ class ControlParams:
     (module doc, 7) [m]; None = off."""
     contact_push_heading_tolerance_rad: float = 0.1
     """The contact push turns in place until its heading is within this of the way into the hull [rad]."""
+    contact_push_undo_rate_per_s: float = 5.0
+    """Once the disc overlaps the hull, an outward law velocity up to this x the overlap is the law undoing the
+    overlap, not leaving (the capture law's gain is 3/s) [1/s]."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.vmax_mps) and self.vmax_mps > 0):
@@ -164,8 +170,11 @@ class ControlParams:
             raise ValueError(f"hull_heading_step_rad: must be in (0, pi] or None, got {self.hull_heading_step_rad!r}")
         if not (math.isfinite(self.hull_turn_clearance_m) and self.hull_turn_clearance_m > 0):
             raise ValueError(f"hull_turn_clearance_m: must be > 0, got {self.hull_turn_clearance_m!r}")
-        if self.contact_push_clearance_m is not None and not math.isfinite(self.contact_push_clearance_m):
-            raise ValueError(f"contact_push_clearance_m: must be finite or None, got {self.contact_push_clearance_m!r}")
+        if self.contact_push_clearance_m is not None and not (
+                math.isfinite(self.contact_push_clearance_m) and self.contact_push_clearance_m >= 0):
+            raise ValueError(f"contact_push_clearance_m: must be >= 0 or None, got {self.contact_push_clearance_m!r}")
+        if not (math.isfinite(self.contact_push_undo_rate_per_s) and self.contact_push_undo_rate_per_s >= 0):
+            raise ValueError(f"contact_push_undo_rate_per_s: must be >= 0, got {self.contact_push_undo_rate_per_s!r}")
         if not (0 < self.contact_push_heading_tolerance_rad <= math.pi):
             raise ValueError(
                 f"contact_push_heading_tolerance_rad: must be in (0, pi], got {self.contact_push_heading_tolerance_rad!r}")
@@ -344,31 +353,38 @@ def limit_turn_near_hull(yaw_cmd_rad: float, current_yaw_rad: float, clearance_m
 
 
 def contact_push(
-    law_velocity: tuple[float, float], boundary: BoundaryPoint, clearance_m: float, current_yaw_rad: float,
+    law_velocity: tuple[float, float], boundary: BoundaryPoint, clearance_m: float, own: OwnEstimate,
     barge: BargeEstimate, params: ControlParams,
 ) -> tuple[float, float] | None:
     """``(forward speed, heading)`` that finishes a docking the law has left to the boat, or None (module doc, 7).
 
     ``law_velocity`` is the law's (docking-limited) velocity in the barge frame. The law is done when it
     does not move the tug along the hull, nor away from it; except that once the disc overlaps the hull
-    (clearance <= 0) its outward part is ignored: that is the law undoing a penetration of the disc, which
-    for a boat is room the bow has not reached yet (a boat backing out of it, side-on, turned round and
-    docked 5 s later in a live run).
+    (clearance < 0) an outward part up to ``contact_push_undo_rate_per_s`` x the overlap (plus
+    ``heading_hold_speed``) is ignored: that is the law undoing a penetration of the disc, which for a boat
+    is room the bow has not reached yet (a boat backing out of it, side-on, turned round and docked 5 s
+    later in a live run), not a climb to a lane (0.3 m/s). No push when the barge's material point under
+    the tug moves at ``heading_hold_speed`` or more: the pushed command has no barge feed-forward, and a tug
+    turning in place beside a drifting barge would slide along it.
     """
     band = params.contact_push_clearance_m
     if band is None or clearance_m > band:
+        return None
+    (px, py), (bx, by) = own.position_m.tolist(), barge.position_m.tolist()
+    (bvx, bvy), r = barge.velocity_mps.tolist(), barge.yaw_rate_radps
+    hold = params.heading_hold_speed_mps
+    if math.hypot(bvx - r * (py - by), bvy + r * (px - bx)) >= hold:
         return None
     nx, ny = boundary.normal
     ux, uy = law_velocity
     outward = ux * nx + uy * ny
     along = math.hypot(ux - outward * nx, uy - outward * ny)
-    hold = params.heading_hold_speed_mps
-    if along >= hold or (outward >= hold and clearance_m > 0.0):
+    if along >= hold or outward >= hold + params.contact_push_undo_rate_per_s * max(-clearance_m, 0.0):
         return None
     c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
     into_hull = math.atan2(-(s * nx + c * ny), -(c * nx - s * ny))
-    aligned = abs(math.remainder(into_hull - current_yaw_rad, math.tau)) <= params.contact_push_heading_tolerance_rad
-    return (params.dock_speed_mps if aligned else 0.0), into_hull
+    aligned = abs(math.remainder(into_hull - own.yaw_rad, math.tau)) <= params.contact_push_heading_tolerance_rad
+    return (min(params.dock_speed_mps, params.vmax_mps) if aligned else 0.0), into_hull
 
 
 def boat_command(v: np.ndarray, current_yaw_rad: float, params: ControlParams) -> tuple[float, float]:
@@ -408,7 +424,7 @@ def compute(
     v, phi, r_i, bp, u = _field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params,
                                          neighbours_attached, neighbours_announcements)
     clearance = bp.signed_distance - field.robot_radius  # = hull.signed_distance(r_i): the same projection
-    pushed = contact_push(u, bp, clearance, own.yaw_rad, barge, params)
+    pushed = contact_push(u, bp, clearance, own, barge, params)
     speed, yaw = boat_command(v, own.yaw_rad, params) if pushed is None else pushed
     speed = delivered_approach_limit(speed, own, field.robot_radius, bp, clearance, barge, params)
     if speed > 0.0:  # turning in place cannot touch the barge: the hull outline lies inside the disc
