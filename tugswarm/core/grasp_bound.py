@@ -27,8 +27,10 @@ lower-bound.md has the argument at length), so no controller can grasp before th
   whole curve at most ``floor(P_R / L')``. Only windows from an arc's start to an arc's end need checking.
   The counting is necessary, not sufficient (release/deadline windows can defeat it), so the returned
   time can be lower than the exact optimum of the relaxed placement problem: still a valid bound;
-* arcs grow with ``T`` and a window's set of contained arcs only shrinks, so infeasibility is monotone in
-  ``T``: bisection returns a ``T`` *proved infeasible*, and the bound is ``max(straight-line, that T)``.
+* bisection returns a ``T`` *proved infeasible* (every ``lo`` it keeps was tested), and the bound is
+  ``max(straight-line, that T)``; a grasp, once reached, persists (attached robots hold), so any time below
+  an infeasible one is infeasible too. The covering arcs are not strictly monotone in ``T`` (the smallest
+  arc covering a growing set can flip sides), which can only cost the bisection tightness, never validity.
 
 Ignored (each only makes the true optimum later): inter-robot collisions and spacing *en route*,
 acceleration and turning limits, the workspace wall, and every robot but the counted ones in a window.
