@@ -110,7 +110,7 @@ def open_session(config: zenoh.Config, retry_s: float = 0.0) -> zenoh.Session:
 
 
 def encoding(kind: str) -> zenoh.Encoding:
-    """``zenoh.Encoding("application/x-tugswarm-<kind>;v1")`` for a payload kind."""
+    """``zenoh.Encoding("application/x-tugswarm-<kind>;v<N>")`` for a payload kind (N: the newest version, `payloads.encoding`)."""
     return zenoh.Encoding(encoding_name(kind))
 
 
@@ -220,7 +220,7 @@ class ZenohBus:
         """Declare (once) and return the publisher of ``key``.
 
         Args:
-            kind: payload kind, for the encoding ``application/x-tugswarm-<kind>;v1``.
+            kind: payload kind, for the encoding ``application/x-tugswarm-<kind>;v<N>`` (`payloads.encoding`).
             reliable: congestion control BLOCK instead of DROP (for commands: a dropped "hold" matters;
                 state streams are better dropped than delayed).
         """
