@@ -7,6 +7,7 @@ which came with their states, to the law's one-robot form (node -> control.compu
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -83,18 +84,24 @@ def test_a_free_tug_steers_by_an_announcement_it_hears_with_a_neighbour_state() 
     ccw = float((plan.s[0] + plan.x_right[0]) % CFG.hull.perimeter)
     teller = chain[1][0]
 
-    def states(relay: bool):
+    def states(relay: bool, teller_attached: bool = True):
         def extra(t: float, k: int) -> list:
-            return [Received(t=t, message=_attached_state(t, k + 1, i, x, y, (ccw, None) if relay and i == teller else (None, None)),
-                             key_id=i) for i, x, y in chain]
+            out = []
+            for i, x, y in chain:
+                msg = _attached_state(t, k + 1, i, x, y, (ccw, None) if relay and i == teller else (None, None))
+                if i == teller and not teller_attached:  # the same announcement in a state that says "free"
+                    msg = dataclasses.replace(msg, attached=False, phase=WirePhase.APPROACH)
+                out.append(Received(t=t, message=msg, key_id=i))
+            return out
         return extra
 
     seen = {}
-    for relay in (False, True):
-        loop = Loop(TugCore(CFG, "tug1"), ScriptedVehicle(CFG, *own, yaw=-math.pi / 2), extra=states(relay))
+    for case, extra in (("off", states(False)), ("heard", states(True)), ("free teller", states(True, False))):
+        loop = Loop(TugCore(CFG, "tug1"), ScriptedVehicle(CFG, *own, yaw=-math.pi / 2), extra=extra)
         loop.start()
         loop.run(0.3)
         ctl = loop.core.control
         assert ctl is not None and ctl.neighbours_used == len(chain) - 1  # the west corner's tug: out of range
-        seen[relay] = ctl.field_velocity_mps
-    assert seen[False][0] > 0.05 and seen[True][0] < -0.05
+        seen[case] = ctl.field_velocity_mps
+    assert seen["off"][0] > 0.05 and seen["heard"][0] < -0.05
+    assert seen["free teller"][0] > 0.05  # only an attached tug's state counts as an announcement

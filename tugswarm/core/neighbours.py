@@ -222,9 +222,10 @@ class NeighbourTable:
     def announcement(self, tug_id: str, t: float) -> tuple[float | None, float | None]:
         """What the neighbour's last state announced (the capture law's relay: free landing points as arc
         coordinates, ``(ccw, cw)``), ``(None, None)`` once its track is stale: an announcement is only as
-        good as the state it came with, and an acknowledged silent tug is an obstacle, not a witness."""
+        good as the state it came with, and an acknowledged silent tug is an obstacle, not a witness. Only
+        an attached tug's state counts (only an attached tug announces; a free one's view moves with it)."""
         e = self._by_id[tug_id]
-        return (None, None) if e.stale(t, self.params.timeout_s) else e.relay
+        return (None, None) if e.stale(t, self.params.timeout_s) or not e.attached else e.relay
 
     def field_positions(self, t: float, own_position: np.ndarray, range_m: float) -> tuple[list[str], np.ndarray]:
         """World positions of the neighbours the field must see: the paper's sensing model.
