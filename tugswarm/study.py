@@ -32,10 +32,10 @@ import numpy as np
 
 from tugswarm.config import ConfigError, FleetConfig, apply_overrides, load_config
 from tugswarm.core.grasp import optimal_grasp
-from tugswarm.core.laws import LAWS
+from tugswarm.core.laws import LAWS, ControlLaw
 from tugswarm.core.swarm import SwarmParams, SwarmResult, random_starts, simulate
 
-__all__ = ["PHI_RTOL", "main", "run_study", "start_positions", "summarise", "swarm_params"]
+__all__ = ["PHI_RTOL", "law_row", "main", "run_study", "start_positions", "summarise", "swarm_params"]
 
 PHI_RTOL = 1e-12
 """A step raises ``sum phi`` only if it rises by more than this, relative (rounding makes a flat sum wobble)."""
@@ -152,6 +152,16 @@ def summarise(law: str, result: SwarmResult, starts: np.ndarray, cfg: FleetConfi
     return row
 
 
+def law_row(name: str, law: ControlLaw, starts: np.ndarray, cfg: FleetConfig, q_opt: float, sim: SwarmParams) -> dict[str, Any]:
+    """Simulate ``law`` on ``starts`` and summarise it (the study row, without seed, digest and times)."""
+    result = simulate(starts, cfg.hull, cfg.field, law, sim)
+    trials, robots = result.attached.shape
+    groups = np.repeat(np.arange(trials), robots) if trials > 1 else None
+    final_v = law.velocities(result.final_positions.reshape(-1, 2), result.attached.reshape(-1), cfg.hull,
+                             cfg.field, groups)
+    return summarise(name, result, starts, cfg, q_opt, sim, final_v.reshape(trials, robots, 2))
+
+
 def run_study(cfg: FleetConfig, trials: int, seed: int, laws: list[str], *,
               horizon_s: float | None = None, check_phi: bool = False) -> list[dict[str, Any]]:
     """Run every law on the same ``trials`` random starts; one summary row per law (with wall time).
@@ -164,15 +174,9 @@ def run_study(cfg: FleetConfig, trials: int, seed: int, laws: list[str], *,
     digest = hashlib.sha256(np.ascontiguousarray(starts).tobytes()).hexdigest()[:16]  # same trials for every law
     rows = []
     for name in laws:
-        law = cfg.controller.build_law(name)
         began, cpu = time.perf_counter(), time.process_time()
-        result = simulate(starts, cfg.hull, cfg.field, law, sim)
+        row = law_row(name, cfg.controller.build_law(name), starts, cfg, q_opt, sim)
         wall = time.perf_counter() - began
-        trials, robots = result.attached.shape
-        groups = np.repeat(np.arange(trials), robots) if trials > 1 else None
-        final_v = law.velocities(result.final_positions.reshape(-1, 2), result.attached.reshape(-1), cfg.hull,
-                                 cfg.field, groups)
-        row = summarise(name, result, starts, cfg, q_opt, sim, final_v.reshape(trials, robots, 2))
         row["seed"] = seed
         row["starts_digest"] = digest
         row["wall_time_s"] = wall

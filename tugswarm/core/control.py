@@ -307,6 +307,20 @@ def approach_cap_mps(clearance_m: float, params: ControlParams) -> float:
     return math.sqrt(2.0 * params.approach_decel_mps2 * max(clearance_m, 0.0)) + params.dock_speed_mps
 
 
+def _into_hull(boundary: BoundaryPoint, barge: BargeEstimate) -> tuple[float, float]:
+    """The unit vector into the hull at the tug's closest hull point, world frame: ``-R(psi_b) n``."""
+    nx, ny = boundary.normal
+    c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
+    return -(c * nx - s * ny), -(s * nx + c * ny)
+
+
+def _barge_point_velocity(own: OwnEstimate, barge: BargeEstimate) -> tuple[float, float]:
+    """World velocity of the barge's material point under the tug: ``v_b + r_b x (p_i - p_b)``."""
+    (px, py), (bx, by) = own.position_m.tolist(), barge.position_m.tolist()
+    (bvx, bvy), r = barge.velocity_mps.tolist(), barge.yaw_rate_radps
+    return bvx - r * (py - by), bvy + r * (px - bx)
+
+
 def delivered_approach_limit(
     speed_mps: float, own: OwnEstimate, bow_lever_m: float, boundary: BoundaryPoint, clearance_m: float,
     barge: BargeEstimate, params: ControlParams,
@@ -321,16 +335,13 @@ def delivered_approach_limit(
     """
     if params.approach_decel_mps2 is None or speed_mps <= 0.0:
         return speed_mps
-    nx, ny = boundary.normal
-    c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
-    ix, iy = -(c * nx - s * ny), -(s * nx + c * ny)  # into the hull, world frame
+    ix, iy = _into_hull(boundary, barge)
     hx, hy = math.cos(own.yaw_rad), math.sin(own.yaw_rad)
     closing = hx * ix + hy * iy
     if closing <= 0.0:
         return speed_mps
-    (px, py), (bx, by) = own.position_m.tolist(), barge.position_m.tolist()
-    (bvx, bvy), r = barge.velocity_mps.tolist(), barge.yaw_rate_radps
-    hull_inward_mps = (bvx - r * (py - by)) * ix + (bvy + r * (px - bx)) * iy
+    pvx, pvy = _barge_point_velocity(own, barge)
+    hull_inward_mps = pvx * ix + pvy * iy
     swing_mps = own.yaw_rate_radps * bow_lever_m * (-hy * ix + hx * iy)  # the bow's turn towards the hull
     cap = approach_cap_mps(clearance_m, params)
     vx, vy = own.velocity_mps.tolist()
@@ -370,10 +381,8 @@ def contact_push(
     band = params.contact_push_clearance_m
     if band is None or clearance_m > band:
         return None
-    (px, py), (bx, by) = own.position_m.tolist(), barge.position_m.tolist()
-    (bvx, bvy), r = barge.velocity_mps.tolist(), barge.yaw_rate_radps
     hold = params.heading_hold_speed_mps
-    if math.hypot(bvx - r * (py - by), bvy + r * (px - bx)) >= hold:
+    if math.hypot(*_barge_point_velocity(own, barge)) >= hold:
         return None
     nx, ny = boundary.normal
     ux, uy = law_velocity
@@ -381,8 +390,8 @@ def contact_push(
     along = math.hypot(ux - outward * nx, uy - outward * ny)
     if along >= hold or outward >= hold + params.contact_push_undo_rate_per_s * max(-clearance_m, 0.0):
         return None
-    c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
-    into_hull = math.atan2(-(s * nx + c * ny), -(c * nx - s * ny))
+    ix, iy = _into_hull(boundary, barge)
+    into_hull = math.atan2(iy, ix)
     aligned = abs(math.remainder(into_hull - own.yaw_rad, math.tau)) <= params.contact_push_heading_tolerance_rad
     return (min(params.dock_speed_mps, params.vmax_mps) if aligned else 0.0), into_hull
 

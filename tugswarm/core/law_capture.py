@@ -66,7 +66,8 @@ from numpy.typing import NDArray
 from tugswarm.core.field_batch import neighbour_pairs
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
-from tugswarm.core.law_capture_arcs import arc_coordinates, blocked_half_widths, boundary_at, edge_starts, sees_blockers
+from tugswarm.core.law_capture_arcs import (arc_coordinates, blocked_half_widths, boundary_at, edge_starts, hop_over_arcs,
+                                           sees_blockers)
 from tugswarm.core.law_capture_one import capture_announcement_of_one, capture_velocity_of_one
 from tugswarm.core.law_capture_relay import Announcements, announce, relayed_offsets
 from tugswarm.core.laws import LAWS, grouped_pairs, register_law, saturate
@@ -268,17 +269,8 @@ class CaptureLaw:
         bm, bo = me[blocks], ot[blocks]
         rel = np.mod(s[bo] - s[bm] + 0.5 * perimeter, perimeter) - 0.5 * perimeter
         lo, hi = rel - behind[bo], rel + ahead[bo]
-        x_right, x_left = np.zeros(n), np.zeros(n)
-        for _ in range(len(bm) + 1):  # hop over chained arcs; ends after at most (chain length + 1) rounds
-            cover = (lo < x_right[bm]) & (x_right[bm] < hi)
-            if not cover.any():
-                break
-            np.maximum.at(x_right, bm[cover], hi[cover])
-        for _ in range(len(bm) + 1):
-            cover = (lo < x_left[bm]) & (x_left[bm] < hi)
-            if not cover.any():
-                break
-            np.minimum.at(x_left, bm[cover], lo[cover])
+        x_right = hop_over_arcs(np.zeros(n), bm, lo, hi, True)
+        x_left = hop_over_arcs(np.zeros(n), bm, lo, hi, False)
         next_right, next_left = np.full(n, np.inf), np.full(n, -np.inf)
         np.minimum.at(next_right, bm[lo >= 0.0], lo[lo >= 0.0])
         np.maximum.at(next_left, bm[hi <= 0.0], hi[hi <= 0.0])

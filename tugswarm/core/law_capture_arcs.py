@@ -11,7 +11,8 @@ from numpy.typing import NDArray
 
 from tugswarm.core.geometry import Hull
 
-__all__ = ["END_SLACK_M", "arc_coordinates", "blocked_half_widths", "boundary_at", "edge_starts", "sees_blockers"]
+__all__ = ["END_SLACK_M", "arc_coordinates", "blocked_half_widths", "boundary_at", "edge_starts", "hop_over_arcs",
+           "sees_blockers"]
 
 END_SLACK_M = 1e-9
 """The relay (``law_capture_relay.py``): an announced point within this of the end of a blocked arc the
@@ -170,3 +171,19 @@ def _within(hull: Hull, normal: NDArray[np.float64], sd: NDArray[np.float64], s:
     along = arc + np.maximum(sd, 0.0) * theta
     drop = np.maximum(np.abs(sd - robot_radius), np.abs(sd - robot_radius - height))
     return along * along + drop * drop <= reach * reach
+
+
+def hop_over_arcs(x: NDArray[np.float64], bm: NDArray[np.int64], lo: NDArray[np.float64], hi: NDArray[np.float64],
+                  right: bool) -> NDArray[np.float64]:
+    """From ``x`` (per robot), hop over the chained open arcs ``(lo, hi)`` of robot ``bm`` to a free point:
+    counter-clockwise (``right``) to the largest end reached, else clockwise to the smallest."""
+    x = x.copy()
+    for _ in range(len(bm) + 1):  # each arc covers at most once (x passes its end): ends in len + 1 rounds
+        cover = (lo < x[bm]) & (x[bm] < hi)
+        if not cover.any():
+            break
+        if right:
+            np.maximum.at(x, bm[cover], hi[cover])
+        else:
+            np.minimum.at(x, bm[cover], lo[cover])
+    return x

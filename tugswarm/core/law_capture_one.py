@@ -178,23 +178,6 @@ def _sees_blockers(g: _Geom, nx: float, ny: float, sd: float, s: float, x: float
             or _within_via_vertex(g, pnx, pny, sd, s + x, near, -direction, rho, height, reach))
 
 
-def _nearest_free(arcs: list[tuple[float, float]], right: bool) -> float:
-    """Hop over the chained blocked arcs ``(lo, hi)`` from 0 to the nearest free point on one side."""
-    x = 0.0
-    for _ in range(len(arcs) + 1):  # each arc covers at most once (x passes its end): ends in len + 1 rounds
-        if right:
-            ends = [hi for lo, hi in arcs if lo < x < hi]
-            if not ends:
-                break
-            x = max(x, max(ends))
-        else:
-            ends = [lo for lo, hi in arcs if lo < x < hi]
-            if not ends:
-                break
-            x = min(x, min(ends))
-    return x
-
-
 def _angle(ax: float, ay: float, bx: float, by: float) -> float:
     return math.atan2(ax * by - ay * bx, ax * bx + ay * by)
 
@@ -255,7 +238,7 @@ def _sign(v: float) -> float:
 
 
 def _hop(arcs: list[tuple[float, float]], x: float, right: bool) -> float:
-    """``law_capture_relay._hop`` for one robot: from ``x`` over the chained open arcs to a free point."""
+    """``law_capture_arcs.hop_over_arcs`` for one robot: from ``x`` over the chained open arcs to a free point."""
     for _ in range(len(arcs) + 1):
         ends = [hi if right else lo for lo, hi in arcs if lo < x < hi]
         if not ends:
@@ -394,7 +377,7 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
             ahead, behind = _half_widths(g, edge, offset, qx, qy, landing)
             rel = (s_j - s0 + 0.5 * perimeter) % perimeter - 0.5 * perimeter
             arcs.append((rel - behind, rel + ahead))
-    x_right, x_left = _nearest_free(arcs, True), _nearest_free(arcs, False)
+    x_right, x_left = _hop(arcs, 0.0, True), _hop(arcs, 0.0, False)
     free_here = x_right == 0.0 and x_left == 0.0
 
     next_right = min((lo for lo, _ in arcs if lo >= 0.0), default=math.inf)

@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from tugswarm.core.field_batch import neighbour_pairs
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
-from tugswarm.core.law_capture_arcs import END_SLACK_M, arc_coordinates, blocked_half_widths, sees_blockers
+from tugswarm.core.law_capture_arcs import END_SLACK_M, arc_coordinates, blocked_half_widths, hop_over_arcs, sees_blockers
 
 if TYPE_CHECKING:
     from tugswarm.core.law_capture import CaptureLaw
@@ -77,21 +77,6 @@ class Announcements:
         return out
 
 
-def _hop(x: NDArray[np.float64], bm: NDArray[np.int64], lo: NDArray[np.float64], hi: NDArray[np.float64],
-         right: bool) -> NDArray[np.float64]:
-    """From ``x`` (per robot), hop over the chained open arcs ``(lo, hi)`` of robot ``bm`` to a free point."""
-    x = x.copy()
-    for _ in range(len(bm) + 1):  # each arc covers at most once (x passes its end)
-        cover = (lo < x[bm]) & (x[bm] < hi)
-        if not cover.any():
-            break
-        if right:
-            np.maximum.at(x, bm[cover], hi[cover])
-        else:
-            np.minimum.at(x, bm[cover], lo[cover])
-    return x
-
-
 def announce(law: "CaptureLaw", positions: NDArray[np.float64], attached: NDArray[np.bool_], hull: Hull,
              params: FieldParams, groups: NDArray[np.int64] | None = None) -> Announcements:
     """What every attached robot announces from its own view (module doc); free robots announce nothing."""
@@ -121,8 +106,8 @@ def announce(law: "CaptureLaw", positions: NDArray[np.float64], attached: NDArra
     rel = np.mod(s[bo] - s[bm] + 0.5 * perimeter, perimeter) - 0.5 * perimeter
     lo, hi = rel - behind[bo], rel + ahead[bo]
     # the announcer blocks its own projection: start from the ends of its own arc
-    x_ccw = _hop(np.where(att, ahead, 0.0), bm, lo, hi, True)
-    x_cw = _hop(np.where(att, -behind, 0.0), bm, lo, hi, False)
+    x_ccw = hop_over_arcs(np.where(att, ahead, 0.0), bm, lo, hi, True)
+    x_cw = hop_over_arcs(np.where(att, -behind, 0.0), bm, lo, hi, False)
     rows = np.flatnonzero(att)
     height = law.verify_slack * claim
     reach = params.neighbour_range

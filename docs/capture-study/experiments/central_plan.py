@@ -36,6 +36,7 @@ import argparse
 import json
 import math
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -46,6 +47,9 @@ from tugswarm.core.grasp_bound import (geodesic_lengths, ghost_upper_bound, gree
                                        inscribed_offset_polygon, offset_curve)
 from tugswarm.core.grasp import max_transfer, optimal_grasp
 from tugswarm.study import start_positions
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling script lower_bound.py
+from lower_bound import spread  # noqa: E402
 
 TURNS = [0.0, 0.0, math.pi / 6, -math.pi / 6, math.pi / 3, -math.pi / 3, math.pi / 2, -math.pi / 2]
 SCALE = [1.0, 0.5, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
@@ -207,14 +211,6 @@ def plan_trial(cfg, starts: np.ndarray, land: np.ndarray | None, horizon_s: floa
     return math.nan, dmin_run, hull_bad, math.nan
 
 
-def _spread(x: np.ndarray) -> str:
-    x = x[np.isfinite(x)]
-    if not x.size:
-        return "-"
-    q10, med, q90 = np.quantile(x, [0.1, 0.5, 0.9])
-    return f"{med:.2f} [{q10:.2f}, {q90:.2f}]"
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("scenario")
@@ -264,14 +260,14 @@ def main() -> int:
     for k in combos:
         t = np.array([r[k]["t_s"] for r in rows])
         q = np.array([r[k]["q_ratio"] for r in rows])
-        print(f"  {k:15s} t/straight {_spread(t / straight):20s} not grasped {int(np.isnan(t).sum()):3d}   "
-              f"q/q* {_spread(q)}")
+        print(f"  {k:15s} t/straight {spread(t / straight):20s} not grasped {int(np.isnan(t).sum()):3d}   "
+              f"q/q* {spread(q)}")
     t_any, q_any = best(combos)
     t_q, q_q = best([k for k in combos if k.startswith("optimum")])
-    print(f"  best of all       t/straight {_spread(t_any / straight):20s} not grasped {int(np.isnan(t_any).sum()):3d}   "
-          f"q/q* {_spread(q_any)}")
-    print(f"  best on q*        t/straight {_spread(t_q / straight):20s} not grasped {int(np.isnan(t_q).sum()):3d}   "
-          f"q/q* {_spread(q_q)}")
+    print(f"  best of all       t/straight {spread(t_any / straight):20s} not grasped {int(np.isnan(t_any).sum()):3d}   "
+          f"q/q* {spread(q_any)}")
+    print(f"  best on q*        t/straight {spread(t_q / straight):20s} not grasped {int(np.isnan(t_q).sum()):3d}   "
+          f"q/q* {spread(q_q)}")
     dmins = [r[k]["min_pair_distance"] for r in rows for k in combos if np.isfinite(r[k]["min_pair_distance"])]
     print(f"  min pair distance over every plan {min(dmins):.4f} (floor {spacing:.3f}); hull violations "
           f"{sum(r[k]['hull_violations'] for r in rows for k in combos)}")
@@ -279,8 +275,8 @@ def main() -> int:
         b = [json.loads(x) for x in args.bounds.read_text().splitlines()][: len(rows)]
         t_lb = np.array([r["t_lb_s"] for r in b])
         t_cap = np.array([np.nan if r["t_capture_s"] is None else r["t_capture_s"] for r in b])
-        print(f"  t_capture/straight {_spread(t_cap / straight)}; best-of-all/T_lb {_spread(t_any / t_lb)}; "
-              f"t_capture/best-of-all {_spread(t_cap / t_any)}; t_capture/best-on-q* {_spread(t_cap / t_q)}")
+        print(f"  t_capture/straight {spread(t_cap / straight)}; best-of-all/T_lb {spread(t_any / t_lb)}; "
+              f"t_capture/best-of-all {spread(t_cap / t_any)}; t_capture/best-on-q* {spread(t_cap / t_q)}")
     print(f"  cpu {cpu:.1f} s; load {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} at start, "
           f"{os.getloadavg()[0]:.2f} at end")
     if args.json:

@@ -30,7 +30,8 @@ from tugswarm.core.swarm import simulate
 from tugswarm.study import start_positions, swarm_params
 
 
-def _spread(x: np.ndarray) -> str:
+def spread(x: np.ndarray) -> str:
+    """``median [q10, q90]`` of the finite values (``-`` if none); also used by central_plan.py, relay_vs_plan.py."""
     x = x[np.isfinite(x)]
     if not x.size:
         return "-"
@@ -80,16 +81,16 @@ def main() -> int:
     print(f"{cfg.source}: {len(starts)} trials, seed {args.seed}, N {starts.shape[1]}, rho {rho}, tol {tol}, "
           f"vmax {vmax}, centre spacing L {centre_spacing:.3f} -> arc spacing L' {b0.spacing_m:.4f}, "
           f"curve C_R {b0.curve_length_m:.3f} m (N L' = {starts.shape[1] * b0.spacing_m:.3f} m)")
-    print(f"  T_lb/straight       {_spread(t_lb / straight)}   (trials where counting binds: "
+    print(f"  T_lb/straight       {spread(t_lb / straight)}   (trials where counting binds: "
           f"{int((t_lb > straight).sum())}/{len(starts)})")
-    print(f"  T_lb [s]            {_spread(t_lb)}   straight-line [s] {_spread(straight)}")
-    print(f"  T_ghost/T_lb        {_spread(ghost / t_lb)}   (a placement found for robots passing through "
+    print(f"  T_lb [s]            {spread(t_lb)}   straight-line [s] {spread(straight)}")
+    print(f"  T_ghost/T_lb        {spread(ghost / t_lb)}   (a placement found for robots passing through "
           f"each other; none found: {int(np.isinf(ghost).sum())})")
     if not args.no_capture:
         never = int(np.isnan(t_cap).sum())
-        print(f"  t_capture/T_lb      {_spread(t_cap / t_lb)}   (never grasped: {never})")
-        print(f"  t_capture/straight  {_spread(t_cap / straight)}   (the study's t/bound)")
-        print(f"  2 x straight / T_lb {_spread(2.0 * straight / t_lb)}   (issue 6's target as a multiple of T_lb)")
+        print(f"  t_capture/T_lb      {spread(t_cap / t_lb)}   (never grasped: {never})")
+        print(f"  t_capture/straight  {spread(t_cap / straight)}   (the study's t/bound)")
+        print(f"  2 x straight / T_lb {spread(2.0 * straight / t_lb)}   (issue 6's target as a multiple of T_lb)")
         below = int((t_cap < t_lb - 1e-9).sum())
         print(f"  trials with t_capture < T_lb (a broken bound): {below}")
     print(f"  cpu: bound {cpu_bound:.1f} s, ghost {cpu_ghost:.1f} s, capture law {cpu_cap:.1f} s; load {load0[0]:.2f} {load0[1]:.2f} "

@@ -6,11 +6,9 @@ announcements are made every PERIOD_S and heard DELAY_S later (SwarmParams.annou
 announce_delay_s; the study's defaults 0.1 / 0.1 are a daemon's state period; at least one step). Prints
 capture rate, collision trials, min clearance, t/bound median [q10, q90], q/q* median, q10, min."""
 import dataclasses, json, sys, time
-import numpy as np
 from tugswarm.config import load_config
-from tugswarm.study import start_positions, swarm_params, summarise
+from tugswarm.study import law_row, start_positions, swarm_params
 from tugswarm.core.grasp import optimal_grasp
-from tugswarm.core.swarm import simulate
 scen, trials, period, delay = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
 cfg = load_config(f"configs/scenarios/{scen}.toml")
 starts = start_positions(cfg, trials, 1)
@@ -18,11 +16,7 @@ sim = dataclasses.replace(swarm_params(cfg), announce_period_s=period, announce_
 q_opt = optimal_grasp(cfg.hull, starts.shape[1], cfg.field.dmin, cfg.field.robot_radius).q
 law = dataclasses.replace(cfg.controller.build_law(), **json.loads(sys.argv[5] if len(sys.argv) > 5 else '{"relay": true}'))
 t0 = time.process_time()
-res = simulate(starts, cfg.hull, cfg.field, law, sim)
-tr, rb = res.attached.shape
-groups = np.repeat(np.arange(tr), rb) if tr > 1 else None
-fv = law.velocities(res.final_positions.reshape(-1, 2), res.attached.reshape(-1), cfg.hull, cfg.field, groups)
-row = summarise("capture", res, starts, cfg, q_opt, sim, fv.reshape(tr, rb, 2))
+row = law_row("capture", law, starts, cfg, q_opt, sim)
 tb, q = row.get("time_to_grasp_over_bound") or {}, row.get("q_ratio") or {}
 print(f"{scen:9s} period {period:g} delay {delay:g} relay {law.relay} cap {row['capture_rate']:.4f} coll {row['collisions']} "
       f"clr {row['min_pair_clearance']:.3f} t/b {tb.get('median', 0):.2f} [{tb.get('q10', 0):.2f}, {tb.get('q90', 0):.2f}] "
