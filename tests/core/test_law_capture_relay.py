@@ -11,6 +11,8 @@ announcements.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -20,7 +22,7 @@ from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
 from tugswarm.core.law_capture import CaptureLaw
 from tugswarm.core.law_capture_one import capture_announcement_of_one, capture_velocity_of_one
-from tugswarm.core.law_capture_relay import Announcements
+from tugswarm.core.law_capture_relay import Announcements, KeptPoints
 from tugswarm.core.laws import velocity_of_one
 from tugswarm.core.swarm import SwarmParams, random_starts, simulate
 
@@ -213,3 +215,97 @@ def test_the_simulation_hears_announcements_one_state_period_late() -> None:
     a = simulate(starts, RECT, TUGS, LAW, far)
     b = simulate(starts, RECT, TUGS, CaptureLaw(relay=False), far)
     np.testing.assert_array_equal(a.final_positions, b.final_positions)
+
+
+# ---- relay_keep: the relayed point a robot steers by is kept between steps (docs/capture.md §5.4)
+
+KEEP = CaptureLaw(relay=True, relay_keep=True)
+
+
+def _kept_pair(k: KeptPoints | None, row: int = 0) -> tuple[float, bool, float] | None:
+    """The one-robot form's ``kept``: row ``row`` of the batch's, None where nothing is kept."""
+    if k is None or not k.ok[row]:
+        return None
+    return float(k.s[row]), bool(k.up[row]), float(k.heard_s[row])
+
+
+def test_a_kept_point_nearer_than_every_point_heard_is_kept_until_it_goes_stale() -> None:
+    # the chain of the first test: the free robot heard the counter-clockwise end (2.18 away) last step; now it
+    # hears only the clockwise end (2.22 away: the ccw announcer left its range, as at the ship's bow)
+    world, att = _chain(6.02, [4.6, 5.31, 6.02, 6.73, 7.44])
+    made = KEEP.announce(world, att, RECT, TUGS)
+    first = KEEP.plan(world, att, RECT, TUGS, announcements=made, kept=None, t_s=3.0)
+    assert first.relayed[0] and first.kept is not None and first.kept.ok[0] and first.kept.up[0]
+    assert abs(first.kept.s[0] - made.s_ccw[5]) < TOL and first.kept.heard_s[0] == 3.0  # heard now
+    assert not first.kept.ok[1:].any()  # attached robots keep nothing
+    cw_only = Announcements(made.s_ccw, made.s_cw, np.zeros(6, dtype=bool), made.ok_cw)
+    for law, t, expect, heard_s in ((KEEP, 3.5, made.s_ccw[5] - 6.02, 3.0),  # kept: nearer, heard 0.5 s ago
+                                    (KEEP, 4.0, made.s_cw[1] - 6.02, 4.0),  # 1 s old: gone, the heard one
+                                    (LAW, 3.5, made.s_cw[1] - 6.02, None)):  # without relay_keep: turns round
+        plan = law.plan(world, att, RECT, TUGS, announcements=cw_only, kept=first.kept, t_s=t)
+        assert plan.relayed[0] and abs(plan.delta[0] - expect) < TOL, (law.relay_keep, t)
+        assert (plan.kept is None) == (heard_s is None)
+        if plan.kept is not None:
+            assert plan.kept.heard_s[0] == heard_s and plan.kept.up[0] == (expect > 0)
+        u, kept = law.steer_of_one(world[0], world[1:], att[1:], RECT, TUGS, _pairs(cw_only, range(1, 6)),
+                                   _kept_pair(first.kept), t)
+        np.testing.assert_allclose(u, law.steer(world, att, RECT, TUGS, announcements=cw_only, kept=first.kept,
+                                                t_s=t)[0][0], rtol=0.0, atol=TOL)
+        assert kept == _kept_pair(plan.kept)
+    # a kept point heard nowhere any more is still steered by (nothing heard at all), until it goes stale
+    kept_only = KEEP.plan(world, att, RECT, TUGS, announcements=Announcements.none(6), kept=first.kept, t_s=3.9)
+    assert kept_only.relayed[0] and abs(kept_only.delta[0] - (made.s_ccw[5] - 6.02)) < TOL
+    stale = KEEP.plan(world, att, RECT, TUGS, announcements=Announcements.none(6), kept=first.kept, t_s=4.0)
+    assert not stale.relayed[0] and stale.delta[0] == 1e300 and not stale.kept.ok.any()
+
+
+def test_a_kept_point_taken_meanwhile_is_moved_on_past_what_the_robot_sees() -> None:
+    # the second test's scene: the kept point 7.434 is blocked by a late robot committing at the corner
+    world, att = _chain(6.02, [4.6, 5.31, 6.02, 6.73])
+    late = np.array([-1.5 - 0.27, 0.75 + 0.27])
+    now, att_now = np.vstack([world, late]), np.append(att, False)
+    kept = KeptPoints(np.array([7.434] + [0.0] * 5), np.array([True] + [False] * 5), np.array([True] + [False] * 5),
+                      np.array([1.0] + [0.0] * 5))
+    plan = KEEP.plan(now, att_now, RECT, TUGS, announcements=Announcements.none(6), kept=kept, t_s=1.5)
+    assert plan.relayed[0] and abs(plan.delta[0] - (7.5 + 0.704 - 6.02)) < TOL
+    assert abs(plan.kept.s[0] - (7.5 + 0.704)) < TOL and plan.kept.heard_s[0] == 1.0  # moved on, not heard anew
+
+
+@settings(derandomize=True, max_examples=80, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(sorted(HULLS)), st.sampled_from(sorted(PARAMS)), st.floats(0.0, 2.0))
+def test_both_forms_agree_on_the_kept_point(seed, hull_name, params_name, age) -> None:
+    hull, params = HULLS[hull_name], PARAMS[params_name]
+    world, att = _world(seed, hull, params, KEEP)
+    heard = KEEP.announce(world, att, hull, params)
+    rng = np.random.default_rng(seed)
+    for i in np.flatnonzero(~att):
+        order = np.concatenate(([i], np.delete(np.arange(len(world)), i)))
+        pos, flags, ann = world[order], att[order], heard.take(order)
+        m = len(pos)
+        kept = KeptPoints.none(m).put(np.array([0]), KeptPoints(np.array([rng.uniform(0.0, hull.perimeter)]),
+                                                                 np.array([rng.random() < 0.5]), np.array([True]),
+                                                                 np.array([5.0 - age])))
+        batch_u, batch_kept = KEEP.steer(pos, flags, hull, params, announcements=ann, kept=kept, t_s=5.0)
+        one_u, one_kept = KEEP.steer_of_one(pos[0], pos[1:], flags[1:], hull, params, _pairs(ann, range(1, m)),
+                                            _kept_pair(kept), 5.0)
+        np.testing.assert_allclose(one_u, batch_u[0], rtol=0.0, atol=TOL, err_msg=f"seed {seed} robot {i}")
+        assert (one_kept is None) == (not batch_kept.ok[0])
+        if one_kept is not None:
+            assert abs((one_kept[0] - batch_kept.s[0] + 0.5 * hull.perimeter) % hull.perimeter - 0.5 * hull.perimeter) < TOL
+            assert one_kept[1:] == (bool(batch_kept.up[0]), float(batch_kept.heard_s[0]))
+
+
+def test_the_ship_trial_that_never_grasped_with_the_relay_grasps_with_the_kept_point() -> None:
+    # ship, seed 1, trial 189 of 1000 (docs/capture.md §5.2): with the relay alone one robot turned between
+    # two announced points every other step for the whole 120 s horizon
+    from tugswarm.config import load_config
+    from tugswarm.study import start_positions, swarm_params
+
+    cfg = load_config("configs/scenarios/ship.toml")
+    starts = start_positions(cfg, 1000, 1)[[189]]
+    sim = dataclasses.replace(swarm_params(cfg), horizon_s=40.0)
+    law = cfg.controller.build_law("capture")
+    alone = simulate(starts, cfg.hull, cfg.field, dataclasses.replace(law, relay=True), sim)
+    kept = simulate(starts, cfg.hull, cfg.field, dataclasses.replace(law, relay=True, relay_keep=True), sim)
+    assert alone.attached.sum() == 19 and not np.isfinite(alone.time_to_grasp_s[0])
+    assert kept.attached.all() and kept.time_to_grasp_s[0] < 20.0

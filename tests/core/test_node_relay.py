@@ -105,3 +105,43 @@ def test_a_free_tug_steers_by_an_announcement_it_hears_with_a_neighbour_state() 
         seen[case] = ctl.field_velocity_mps
     assert seen["off"][0] > 0.05 and seen["heard"][0] < -0.05
     assert seen["free teller"][0] > 0.05  # only an attached tug's state counts as an announcement
+
+
+def test_a_free_tug_keeps_the_heard_point_through_its_ticks_until_it_goes_stale() -> None:
+    # relay_keep: the point heard with a neighbour's state is kept in TugCore from tick to tick (the control
+    # output's relay_kept, fed to the next compute), so the tug keeps heading for it after the teller falls
+    # silent, for relay_keep_s (1 s), and not longer; without relay_keep it turns back at once
+    chain = _chain()
+    pts = np.array([(x, y) for _, x, y in chain])
+    law = CaptureLaw(relay=True)
+    lane = law.spacing(CFG.field)[2]
+    own = np.array([0.2, 0.6 + 1.6 * lane])
+    plan = law.plan(np.vstack([own, pts]), np.array([False] + [True] * len(pts)), CFG.hull, CFG.field)
+    ccw = float((plan.s[0] + plan.x_right[0]) % CFG.hull.perimeter)
+    teller = chain[1][0]
+
+    def extra(t: float, k: int) -> list:
+        return [Received(t=t, message=_attached_state(t, k + 1, i, x, y, (ccw, None) if i == teller and t < 0.3 else
+                                                      (None, None)), key_id=i) for i, x, y in chain]
+
+    heading: dict[tuple[bool, float], float] = {}
+    kept_at: dict[float, object] = {}
+    for keep in (False, True):
+        cfg = make_config(controller__law="capture", controller__law_options={"relay": True, "relay_keep": keep})
+        loop = Loop(TugCore(cfg, "tug1"), ScriptedVehicle(cfg, *own, yaw=-math.pi / 2), extra=extra)
+        loop.start()
+        for until in (0.25, 0.8, 1.6):
+            loop.run(until - loop.t + 1e-9)
+            ctl = loop.core.control
+            assert ctl is not None
+            heading[(keep, until)] = float(ctl.field_velocity_mps[0])
+            if keep:
+                kept_at[until] = ctl.relay_kept
+            else:
+                assert ctl.relay_kept is None
+    assert heading[(False, 0.25)] < -0.05 and heading[(True, 0.25)] < -0.05  # both heard it: west
+    assert heading[(False, 0.8)] > 0.05  # silent teller, nothing kept: back east
+    assert heading[(True, 0.8)] < -0.05  # kept: still west, 0.5 s after it was last heard
+    s_kept, up, heard_s = kept_at[0.8]
+    assert abs(s_kept - ccw) < 1e-9 and up and 0.1 <= heard_s < 0.3
+    assert heading[(True, 1.6)] > 0.05 and kept_at[1.6] is None  # more than relay_keep_s later: dropped

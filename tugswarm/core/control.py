@@ -98,6 +98,7 @@ Pure: numpy and math only. Textbook letters are allowed in this module.
 from __future__ import annotations
 
 import math
+from typing import Any
 from dataclasses import dataclass
 
 import numpy as np
@@ -107,7 +108,7 @@ from tugswarm.core.field import potential
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.frames import rotate
 from tugswarm.core.geometry import BoundaryPoint, Hull
-from tugswarm.core.laws import ControlLaw, velocity_of_one
+from tugswarm.core.laws import ControlLaw, steer_of_one
 
 __all__ = [
     "ControlParams",
@@ -200,6 +201,9 @@ class ControlOutput:
     """Hull clearance of the tug's disc (signed distance to the outline minus robot_radius) [m]."""
     neighbours_used: int
     valid: bool
+    relay_kept: Any = None
+    """What the law keeps for the tug's next evaluation (``compute``'s ``relay_kept``: the capture law's
+    kept relayed point with ``relay_keep``), None for other laws or when nothing is kept."""
 
 
 def body_frame(points_world: np.ndarray, barge: BargeEstimate) -> np.ndarray:
@@ -232,8 +236,19 @@ def law_velocity(
     one that holds still). ``announcements_n``: what each neighbour announced (the capture law's relay,
     passed through to `laws.velocity_of_one`).
     """
+    u, phi, _ = law_steer(law, r_i, r_n, hull, params, attached_n, announcements_n)
+    return u, phi
+
+
+def law_steer(
+    law: ControlLaw, r_i: np.ndarray, r_n: np.ndarray, hull: Hull, params: FieldParams, attached_n: np.ndarray | None = None,
+    announcements_n: list | None = None, relay_kept: Any = None, t_s: float = 0.0,
+) -> tuple[np.ndarray, float, Any]:
+    """`law_velocity`, and what the law keeps for the next step (`laws.steer_of_one`: the capture law's
+    kept relayed point, from ``relay_kept`` at time ``t_s``; None for other laws)."""
     field = potential(r_i, r_n, hull, params)
-    return velocity_of_one(law, r_i, r_n, attached_n, hull, params, field, announcements_n), field[0]
+    u, kept = steer_of_one(law, r_i, r_n, attached_n, hull, params, field, announcements_n, relay_kept, t_s)
+    return u, field[0], kept
 
 
 def _field_velocity(
@@ -246,12 +261,14 @@ def _field_velocity(
     params: ControlParams,
     neighbours_attached: np.ndarray | None,
     neighbours_announcements: list | None = None,
-) -> tuple[np.ndarray, float, np.ndarray, BoundaryPoint, tuple[float, float]]:
+    relay_kept: Any = None,
+    t_s: float = 0.0,
+) -> tuple[np.ndarray, float, np.ndarray, BoundaryPoint, tuple[float, float], Any]:
     # `field_velocity`, plus the hull projection of the tug (compute's clearance reuses it) and the
     # law's own velocity in the barge frame (compute's contact push asks whether the law is done).
     r_i = np.array(_body_points(own_position_m, barge)[0])
     r_n = np.array(_body_points(neighbours_m, barge)) if len(neighbours_m) else np.zeros((0, 2))
-    u, phi = law_velocity(law, r_i, r_n, hull, field, neighbours_attached, neighbours_announcements)
+    u, phi, kept = law_steer(law, r_i, r_n, hull, field, neighbours_attached, neighbours_announcements, relay_kept, t_s)
     bp = hull.closest_boundary_point(r_i)
     ux, uy = docking_limit(u, r_i, hull, field.robot_radius, params, bp).tolist()
     c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
@@ -264,7 +281,7 @@ def _field_velocity(
     if speed > params.vmax_mps:
         scale = params.vmax_mps / speed
         vx, vy = vx * scale, vy * scale
-    return np.array([vx, vy]), phi, r_i, bp, (ux, uy)
+    return np.array([vx, vy]), phi, r_i, bp, (ux, uy), kept
 
 
 def field_velocity(
@@ -278,7 +295,7 @@ def field_velocity(
     neighbours_attached: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float, np.ndarray]:
     """The limited world-frame field velocity, the potential, and the tug's body-frame position."""
-    v, phi, r_i, _, _ = _field_velocity(own_position_m, neighbours_m, barge, hull, field, law, params, neighbours_attached)
+    v, phi, r_i, _, _, _ = _field_velocity(own_position_m, neighbours_m, barge, hull, field, law, params, neighbours_attached)
     return v, phi, r_i
 
 
@@ -416,9 +433,12 @@ def compute(
     params: ControlParams,
     neighbours_attached: np.ndarray | None = None,
     neighbours_announcements: list | None = None,
+    relay_kept: Any = None,
+    t_s: float = 0.0,
 ) -> ControlOutput:
     """Evaluate the field for ``own`` and turn it into a boat command (``neighbours_announcements``: per
-    neighbour its relay announcement, `law_velocity`).
+    neighbour its relay announcement, `law_velocity`; ``relay_kept``: the previous output's
+    :attr:`ControlOutput.relay_kept`, at time ``t_s`` [s], `law_steer`).
 
     Non-finite inputs (an estimate gone bad) give an output with ``valid=False`` and zeros, without
     evaluating the field (which refuses NaN).
@@ -430,8 +450,8 @@ def compute(
         zero = np.zeros(2)
         return ControlOutput(velocity_mps=zero, speed_mps=0.0, yaw_rad=0.0, field_velocity_mps=zero, phi=math.nan,
                              body_position_m=zero, clearance_m=math.nan, neighbours_used=len(neighbours_m), valid=False)
-    v, phi, r_i, bp, u = _field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params,
-                                         neighbours_attached, neighbours_announcements)
+    v, phi, r_i, bp, u, kept = _field_velocity(own.position_m, neighbours_m, barge, hull, field, law, params,
+                                               neighbours_attached, neighbours_announcements, relay_kept, t_s)
     clearance = bp.signed_distance - field.robot_radius  # = hull.signed_distance(r_i): the same projection
     pushed = contact_push(u, bp, clearance, own, barge, params)
     speed, yaw = boat_command(v, own.yaw_rad, params) if pushed is None else pushed
@@ -451,5 +471,6 @@ def compute(
         clearance_m=clearance,
         neighbours_used=len(neighbours_m),
         valid=valid,
+        relay_kept=kept,
     )
 

@@ -68,11 +68,11 @@ from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
 from tugswarm.core.law_capture_arcs import (arc_coordinates, blocked_half_widths, boundary_at, edge_starts, hop_over_arcs,
                                            sees_blockers)
-from tugswarm.core.law_capture_one import capture_announcement_of_one, capture_velocity_of_one
-from tugswarm.core.law_capture_relay import Announcements, announce, relayed_offsets
+from tugswarm.core.law_capture_one import capture_announcement_of_one, capture_steer_of_one, capture_velocity_of_one
+from tugswarm.core.law_capture_relay import Announcements, KeptPoints, announce, kept_offsets, relayed_offsets
 from tugswarm.core.laws import LAWS, grouped_pairs, register_law, saturate
 
-__all__ = ["Announcements", "CaptureLaw", "Plan"]
+__all__ = ["Announcements", "CaptureLaw", "KeptPoints", "Plan"]
 
 _BIG = 1e300  # arc offset meaning "no landing point known: keep circulating"
 
@@ -95,6 +95,8 @@ class Plan:
     verified_left: NDArray[np.bool_]
     relayed: NDArray[np.bool_]
     """The landing point is a neighbour's announced free point (:attr:`CaptureLaw.relay`)."""
+    kept: KeptPoints | None
+    """With :attr:`CaptureLaw.relay_keep`, the relayed points to keep for the next step; None without."""
     delta: NDArray[np.float64]
     """Arc offset of the landing point [m]; ``+-1e300``: none known, circulate counter-clockwise (+) or clockwise (-)."""
     nominal: NDArray[np.float64]
@@ -175,10 +177,19 @@ class CaptureLaw:
     lane, either way). It ends the alternation that left 2 of 1000 ship trials ungrasped (a robot heard a
     point on one side, then an announcer on the other at the edge of its range, every other step) but
     gives back most of the relay's gain (60 trials: crowded 2.06 -> 2.73, fleet10 2.10 -> 2.52)."""
+    relay_keep: bool = False
+    """With the relay, a robot keeps the relayed point it steers by (``kept``, fed back every step: the
+    study's ``simulate``, the daemon's ``TugCore``) and takes it again, moved on past the blocked arcs it
+    sees if it has been taken, while it is nearer than every point heard now and was last heard less than
+    :attr:`relay_keep_s` ago. Without it a robot at the edge of an announcer's range can turn between two
+    announced points every other step and never land (2 of 1000 ship trials, docs/capture.md §5.2)."""
+    relay_keep_s: float = 1.0
+    """How long [s] a kept point that is no longer heard is still steered by (:attr:`relay_keep`)."""
     name: str = "capture"
 
     def __post_init__(self) -> None:
-        for key in ("gain_per_s", "alpha_per_s", "dock_speed_mps", "claim_fraction", "funnel", "approach_height"):
+        for key in ("gain_per_s", "alpha_per_s", "dock_speed_mps", "claim_fraction", "funnel", "approach_height",
+                    "relay_keep_s"):
             if not getattr(self, key) > 0:
                 raise ValueError(f"{key}: must be > 0, got {getattr(self, key)}")
         for key in ("speed_limit_mps", "spacing_tolerance_m"):
@@ -230,10 +241,12 @@ class CaptureLaw:
         return max(params.dmin - tol, 0.0), pitch + self.landing_margin * params.dmin, lane, self.claim_fraction * lane
 
     def plan(self, positions: NDArray[np.float64], attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
-             groups: NDArray[np.int64] | None = None, announcements: Announcements | None = None) -> Plan:
+             groups: NDArray[np.int64] | None = None, announcements: Announcements | None = None,
+             kept: KeptPoints | None = None, t_s: float = 0.0) -> Plan:
         """Every robot's landing decision, nominal velocity and safety half-planes (see :class:`Plan`);
         ``announcements`` (M rows): what each robot announced at a past step (:meth:`announce`), heard by
-        its neighbours within range when :attr:`relay` (None: nothing heard)."""
+        its neighbours within range when :attr:`relay` (None: nothing heard); ``kept``: the previous step's
+        :attr:`Plan.kept`, at time ``t_s`` [s] (:attr:`relay_keep`; None: nothing kept)."""
         p = np.asarray(positions, dtype=float).reshape(-1, 2)
         att = np.asarray(attached, dtype=bool).reshape(-1)
         n = len(p)
@@ -291,12 +304,19 @@ class CaptureLaw:
         sweep = np.where(self.robot_numbers(n, groups) % 2 == 1, -np.inf, np.inf) if self.sweep_by_parity else np.inf
         blind = np.where(e > self.approach_height * lane, nearer, sweep)
         relayed = np.zeros(n, dtype=bool)
-        if self.relay and announcements is not None:  # one hop: a neighbour's verified free point
+        if self.relay and (announcements is not None or (self.relay_keep and kept is not None)):  # one hop
             # in the lane only points in the own sweep direction (a robot that turned for a point the other
             # way could leave its announcer's range and turn back: a 2-step cycle seen at the ship's bow)
             side = (np.where(e > self.approach_height * lane, 0.0, np.sign(np.broadcast_to(sweep, (n,))))
                     if self.relay_own_side else None)
-            heard = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop, side)
+            heard = (np.full(n, np.nan) if announcements is None
+                     else relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop, side))
+            last_heard = np.full(n, t_s)
+            if self.relay_keep and kept is not None:  # the point steered by last step, if still the nearest
+                last = kept_offsets(s, perimeter, kept, t_s, self.relay_keep_s, bm, lo, hi)
+                take_last = ~np.isnan(last) & (np.isnan(heard) | (np.abs(last) < np.abs(heard)))
+                heard = np.where(take_last, last, heard)
+                last_heard = np.where(take_last, kept.heard_s, t_s)
             relayed = ~free_here & ~ok_r & ~ok_l & ~np.isnan(heard)
             blind = np.where(relayed, heard, blind)
         escape = np.where(go_r, x_right, np.where(ok_l, x_left, blind))
@@ -338,9 +358,16 @@ class CaptureLaw:
         rn = np.hypot(p[:, 0], p[:, 1])
         inward = -p / np.where(rn > 0.0, rn, 1.0)[:, None]
         free = np.flatnonzero(~att)
+        new_kept = None
+        if self.relay and self.relay_keep:
+            keeping = relayed & ~att  # all false when nothing was heard
+            point = np.where(keeping, heard, 0.0) if keeping.any() else np.zeros(n)
+            last_heard = last_heard if keeping.any() else np.zeros(n)
+            new_kept = KeptPoints(np.where(keeping, np.mod(s + point, perimeter), 0.0), keeping & (point >= 0.0),
+                                  keeping, np.where(keeping, last_heard, 0.0))
         return Plan(
             s=s, clearance=e, free_here=free_here, x_right=x_right, x_left=x_left, verified_right=ok_r,
-            verified_left=ok_l, relayed=relayed & ~att, delta=delta, nominal=u,
+            verified_left=ok_l, relayed=relayed & ~att, kept=new_kept, delta=delta, nominal=u,
             cons_robot=np.concatenate((me, free, free)),
             cons_normal=np.concatenate((np.column_stack((nx, ny)), normal[free], inward[free])),
             cons_bound=np.concatenate((
@@ -354,16 +381,24 @@ class CaptureLaw:
                    params: FieldParams, groups: NDArray[np.int64] | None = None,
                    announcements: Announcements | None = None) -> NDArray[np.float64]:
         """(M, 2) velocities [m/s]: :meth:`plan`'s nominal through the safety filter; attached robots get 0."""
+        return self.steer(positions, attached, hull, params, groups, announcements)[0]
+
+    def steer(self, positions: NDArray[np.float64], attached: NDArray[np.bool_], hull: Hull,
+              params: FieldParams, groups: NDArray[np.int64] | None = None,
+              announcements: Announcements | None = None, kept: KeptPoints | None = None,
+              t_s: float = 0.0) -> tuple[NDArray[np.float64], KeptPoints | None]:
+        """:meth:`velocities` with the relayed points kept between steps (:attr:`relay_keep`): takes the
+        previous step's and returns this step's (:attr:`Plan.kept`; None without the option)."""
         p = np.asarray(positions, dtype=float).reshape(-1, 2)
-        if len(p) == 0:
-            return np.zeros((0, 2))
         att = np.asarray(attached, dtype=bool).reshape(-1)
-        plan = self.plan(p, att, hull, params, groups, announcements)
+        if len(p) == 0:
+            return np.zeros((0, 2)), None
+        plan = self.plan(p, att, hull, params, groups, announcements, kept, t_s)
         u = safety_filter(plan.nominal, plan.cons_robot, plan.cons_normal, plan.cons_bound, self.passes)
         if self.speed_limit_mps is not None:
             u = saturate(u, self.speed_limit_mps)
         u[att] = 0.0
-        return u
+        return u, plan.kept
 
     def velocity_of_one(self, own: NDArray[np.float64], neighbours: NDArray[np.float64],
                         neighbours_attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
@@ -375,6 +410,16 @@ class CaptureLaw:
         (the batch's ``announcements`` rows 1..M), or None for none."""
         return np.array(capture_velocity_of_one(self, own, neighbours, neighbours_attached, hull, params,
                                                 announcements=announcements))
+
+    def steer_of_one(self, own: NDArray[np.float64], neighbours: NDArray[np.float64],
+                     neighbours_attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
+                     announcements: Any = None, kept: tuple[float, bool, float] | None = None,
+                     t_s: float = 0.0) -> tuple[NDArray[np.float64], tuple[float, bool, float] | None]:
+        """:meth:`velocity_of_one` with the relayed point kept between steps (:attr:`relay_keep`): row 0 of
+        :meth:`steer`; ``kept`` is ``(s, up, heard_s)`` or None, as returned the step before."""
+        u, kept_now = capture_steer_of_one(self, own, neighbours, neighbours_attached, hull, params,
+                                           announcements=announcements, kept=kept, t_s=t_s)
+        return np.array(u), kept_now
 
     def _better_vertex(self, hull: Hull, s: NDArray[np.float64], delta: NDArray[np.float64], free_here: NDArray[np.bool_],
                        go_r: NDArray[np.bool_], ok_l: NDArray[np.bool_], x_right: NDArray[np.float64],

@@ -29,7 +29,7 @@ from tugswarm.core.law_capture_arcs import END_SLACK_M, edge_starts
 if TYPE_CHECKING:
     from tugswarm.core.law_capture import CaptureLaw
 
-__all__ = ["capture_announcement_of_one", "capture_velocity_of_one"]
+__all__ = ["capture_announcement_of_one", "capture_steer_of_one", "capture_velocity_of_one"]
 
 _BIG = 1e300  # as law_capture._BIG: "no landing point known: keep circulating"
 _TWO_PI = 2.0 * math.pi
@@ -322,7 +322,16 @@ def _relayed(s0: float, perimeter: float, heard: list[tuple[float | None, float 
 def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_attached: Any,
                             hull: Hull, params: FieldParams, trace: dict[str, Any] | None = None,
                             announcements: Any = None) -> tuple[float, float]:
-    """Row 0 of ``law.velocities(vstack([own, neighbours]), [False, *neighbours_attached], hull, params)``.
+    """Row 0 of ``law.velocities(vstack([own, neighbours]), [False, *neighbours_attached], hull, params)``:
+    :func:`capture_steer_of_one`'s velocity, nothing kept."""
+    return capture_steer_of_one(law, own, neighbours, neighbours_attached, hull, params, trace, announcements)[0]
+
+
+def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_attached: Any,
+                         hull: Hull, params: FieldParams, trace: dict[str, Any] | None = None,
+                         announcements: Any = None, kept: tuple[float, bool, float] | None = None,
+                         t_s: float = 0.0) -> tuple[tuple[float, float], tuple[float, bool, float] | None]:
+    """Row 0 of ``law.steer(vstack([own, neighbours]), [False, *neighbours_attached], hull, params, ...)``.
 
     Args:
         law: the capture law (its options).
@@ -336,9 +345,12 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
         announcements: None, or per neighbour ``(ccw, cw)``, the arc coordinates it announced (None for
             none): the batch's ``announcements`` rows 1..M (``law_capture_relay.Announcements``). Heard
             only with ``law.relay``, from neighbours within range.
+        kept, t_s: with ``law.relay_keep``, the relayed point kept from the previous step, ``(s, up,
+            heard_s)`` (``law_capture_relay.KeptPoints`` row 0) or None, and the time now [s].
 
     Returns:
-        ``(u_x, u_y)`` [m/s].
+        ``((u_x, u_y), kept)``: the velocity [m/s] and the relayed point to keep for the next step (None
+        when the robot is not steered by one, or without ``law.relay_keep``).
 
     Raises:
         ValueError: naming ``positions`` when a coordinate is not finite (as the batch's pair search), or
@@ -383,6 +395,7 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
     next_right = min((lo for lo, _ in arcs if lo >= 0.0), default=math.inf)
     next_left = max((hi for _, hi in arcs if hi <= 0.0), default=-math.inf)
     relayed = False
+    kept_now: tuple[float, bool, float] | None = None
     stretch: tuple[float, float] | None = None  # the landing stretch (law_capture.CaptureLaw._better_vertex)
     if free_here:  # grasp ascent on a free stretch; vertices are the maxima of |rbar|
         sigma = _sign(q0x * g.tx[edge0] + q0y * g.ty[edge0]) if on_edge0 else 0.0
@@ -405,8 +418,15 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
             sweep = -_BIG if law.sweep_by_parity and number % 2 == 1 else _BIG  # counter-clockwise if even
             side = 0.0 if e > law.approach_height * lane or not law.relay_own_side else _sign(sweep)
             relay = _relayed(s0, perimeter, heard, arcs, law.relay_hop, side) if heard else None
+            last_heard = t_s
+            if law.relay and law.relay_keep and kept is not None and t_s - kept[2] < law.relay_keep_s:
+                last = _relayed(s0, perimeter, [(kept[0], None) if kept[1] else (None, kept[0])], arcs, True, 0.0)
+                if last is not None and (relay is None or abs(last) < abs(relay)):
+                    relay, last_heard = last, kept[2]  # the point steered by last step, still the nearest
             if relay is not None:  # one hop: a neighbour's verified free point (law_capture_relay.py)
                 delta, relayed = relay, True
+                if law.relay_keep:
+                    kept_now = ((s0 + relay) % perimeter, relay >= 0.0, last_heard)
             elif e > law.approach_height * lane:
                 delta = x_right if x_right <= -x_left else x_left
             else:  # the own sweep
@@ -447,7 +467,7 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
     if trace is not None:
         trace.update(s=s0, clearance=e, free_here=free_here, x_right=x_right, x_left=x_left, delta=delta,
                      nominal=(ux0, uy0), yielded=law.yield_margin > 0.0 and pressed,
-                     relayed=relayed)
+                     relayed=relayed, kept=kept_now)
         if not free_here:
             trace.update(verified_right=ok_r, verified_left=ok_l)
     # the safety half-planes a . u >= b, in the batch's order: neighbours, hull, workspace wall
@@ -463,7 +483,7 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
         if sp > law.speed_limit_mps:
             f = law.speed_limit_mps / sp
             ux, uy = ux * f, uy * f
-    return ux, uy
+    return (ux, uy), kept_now
 
 
 def _safety_filter(ux: float, uy: float, cons: list[tuple[float, float, float]], passes: int) -> tuple[float, float]:

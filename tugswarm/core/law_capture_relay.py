@@ -43,7 +43,7 @@ from tugswarm.core.law_capture_arcs import END_SLACK_M, arc_coordinates, blocked
 if TYPE_CHECKING:
     from tugswarm.core.law_capture import CaptureLaw
 
-__all__ = ["Announcements", "announce", "relayed_offsets", "END_SLACK_M"]
+__all__ = ["Announcements", "KeptPoints", "announce", "kept_offsets", "relayed_offsets", "END_SLACK_M"]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -74,6 +74,39 @@ class Announcements:
         """A copy with ``rows`` replaced by ``other`` (same length as ``rows``)."""
         out = Announcements(self.s_ccw.copy(), self.s_cw.copy(), self.ok_ccw.copy(), self.ok_cw.copy())
         out.s_ccw[rows], out.s_cw[rows], out.ok_ccw[rows], out.ok_cw[rows] = other.s_ccw, other.s_cw, other.ok_ccw, other.ok_cw
+        return out
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class KeptPoints:
+    """Per robot (arrays of length M): the relayed landing point it steered by at its last step
+    (:attr:`CaptureLaw.relay_keep <tugswarm.core.law_capture.CaptureLaw.relay_keep>`).
+
+    ``s`` the arc coordinate [m] (0.0 where ``ok`` is false), ``up`` true when the point lay
+    counter-clockwise of the robot, ``heard_s`` the time [s] the point was last heard from a neighbour.
+    """
+
+    s: NDArray[np.float64]
+    up: NDArray[np.bool_]
+    ok: NDArray[np.bool_]
+    heard_s: NDArray[np.float64]
+
+    @staticmethod
+    def none(n: int) -> "KeptPoints":
+        """No point kept by any of ``n`` robots."""
+        return KeptPoints(np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n))
+
+    def __len__(self) -> int:
+        return len(self.s)
+
+    def take(self, rows: NDArray[np.int64]) -> "KeptPoints":
+        """The kept points of ``rows``, in that order."""
+        return KeptPoints(self.s[rows], self.up[rows], self.ok[rows], self.heard_s[rows])
+
+    def put(self, rows: NDArray[np.int64], other: "KeptPoints") -> "KeptPoints":
+        """A copy with ``rows`` replaced by ``other`` (same length as ``rows``)."""
+        out = KeptPoints(self.s.copy(), self.up.copy(), self.ok.copy(), self.heard_s.copy())
+        out.s[rows], out.up[rows], out.ok[rows], out.heard_s[rows] = other.s, other.up, other.ok, other.heard_s
         return out
 
 
@@ -178,3 +211,14 @@ def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int
     nearest = np.abs(cx) == dist[ci]
     np.fmax.at(best, ci[nearest], cx[nearest])  # fmax: NaN (none yet) loses to any value
     return best
+
+
+def kept_offsets(s: NDArray[np.float64], perimeter: float, kept: KeptPoints, t_s: float, keep_s: float,
+                 bm: NDArray[np.int64], lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(M,) per robot the arc offset of its kept point, moved on (in the direction it lay) past the blocked
+    arcs the robot sees if it has been taken; NaN where none is kept, it was last heard ``keep_s`` or more
+    before ``t_s``, or it is taken with nothing free beyond in view."""
+    rows = np.flatnonzero(kept.ok & (t_s - kept.heard_s < keep_s))
+    as_heard = Announcements(np.where(kept.up, kept.s, 0.0), np.where(kept.up, 0.0, kept.s),
+                             kept.ok & kept.up, kept.ok & ~kept.up)
+    return relayed_offsets(s, perimeter, rows, rows, as_heard, bm, lo, hi, True)

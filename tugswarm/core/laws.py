@@ -49,6 +49,7 @@ __all__ = [
     "make_law",
     "register_law",
     "saturate",
+    "steer_of_one",
     "velocity_of_one",
 ]
 
@@ -124,6 +125,29 @@ def velocity_of_one(
     positions = np.vstack([np.asarray(own, dtype=float).reshape(1, 2), nbrs])
     attached = np.concatenate([[False], attached_n])
     return np.asarray(law.velocities(positions, attached, hull, params)[0], dtype=float)
+
+
+def steer_of_one(
+    law: ControlLaw,
+    own: NDArray[np.float64],
+    neighbours: NDArray[np.float64],
+    neighbours_attached: NDArray[np.bool_] | None,
+    hull: Hull,
+    params: FieldParams,
+    field: tuple[float, NDArray[np.float64]] | None = None,
+    announcements: Any = None,
+    kept: Any = None,
+    t_s: float = 0.0,
+) -> tuple[NDArray[np.float64], Any]:
+    """:func:`velocity_of_one` and what the law keeps for the robot's next step: the ``capture`` law with
+    ``relay_keep`` keeps the relayed point it steers by (its ``steer_of_one``, fed ``kept`` from the step
+    before and the time ``t_s`` [s]); every other law keeps nothing (None)."""
+    if getattr(law, "relay_keep", False) and getattr(law, "hears_announcements", False):
+        nbrs = np.asarray(neighbours, dtype=float).reshape(-1, 2)
+        attached_n = np.zeros(len(nbrs), dtype=bool) if neighbours_attached is None else np.asarray(neighbours_attached, dtype=bool)
+        u, kept_now = law.steer_of_one(own, nbrs, attached_n, hull, params, announcements, kept, t_s)  # type: ignore[attr-defined]
+        return np.asarray(u, dtype=float), kept_now
+    return velocity_of_one(law, own, neighbours, neighbours_attached, hull, params, field, announcements), None
 
 
 def saturate(velocity: NDArray[np.float64], speed_limit_mps: Any) -> NDArray[np.float64]:

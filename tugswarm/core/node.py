@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -121,6 +122,7 @@ class TugCore:
         self._last_yaw: float | None = None  # ENU yaw of the last setpoint sent
         self._view: tuple[BargeEstimate, np.ndarray, np.ndarray] | None = None  # this tick's barge, neighbours, flags
         self._relay = bool(getattr(self.law, "hears_announcements", False))  # the capture law's relay
+        self._relay_kept: Any = None  # the relayed point the law steered by at the last tick (relay_keep)
 
     # ------------------------------------------------------------------ inbound
     def handle(self, event: Event) -> list[Command]:
@@ -273,8 +275,9 @@ class TugCore:
             # the relay: each neighbour's announcement comes with its last state (none once it is stale)
             heard = [self.neighbours.announcement(i, t) for i in ids] if self._relay else None
             self.control = compute(own, barge, positions, self.hull, self.field, self.law, self.control_params, attached,
-                                   heard)
+                                   heard, self._relay_kept, t)
             self._view = (barge, positions, attached)
+        self._relay_kept = None if self.control is None else self.control.relay_kept
         link_ok = self._hb is not None and t - self._hb.t <= self.config.timeouts.link_s
         conditions = assess(self, t, own, link_ok)
         triggers = self._triggers(t, link_ok, conditions)

@@ -293,6 +293,7 @@ def simulate(
     delay = max(1, int(np.ceil(sim.announce_delay_s / sim.dt_s - 1e-9)))
     queue: deque[tuple[int, Any]] = deque()  # (first step that hears it, announcements of every robot)
     heard: Any = None
+    kept: Any = None  # each robot's kept relayed point (a law with relay_keep)
     for step in range(1, steps + 1):
         running = ~stalled
         if sim.stop_when_grasped:
@@ -317,6 +318,10 @@ def simulate(
             heard = queue.popleft()[1]
         if heard is None:
             vel = law.velocities(flat, sub_att.reshape(-1), hull, params, groups)
+        elif getattr(law, "relay_keep", False):  # the law keeps each robot's relayed point between steps
+            vel, kept_now = law.steer(flat, sub_att.reshape(-1), hull, params, groups, heard.take(rows),
+                                      None if kept is None else kept.take(rows), (step - 1) * sim.dt_s)
+            kept = (type(kept_now).none(trials * n) if kept is None else kept).put(rows, kept_now)
         else:
             vel = law.velocities(flat, sub_att.reshape(-1), hull, params, groups, announcements=heard.take(rows))
         if np.isfinite(limit).any():
