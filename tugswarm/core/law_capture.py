@@ -304,14 +304,14 @@ class CaptureLaw:
         sweep = np.where(self.robot_numbers(n, groups) % 2 == 1, -np.inf, np.inf) if self.sweep_by_parity else np.inf
         blind = np.where(e > self.approach_height * lane, nearer, sweep)
         relayed = np.zeros(n, dtype=bool)
+        heard, last_heard = np.full(n, np.nan), np.full(n, t_s)  # the relayed offset, and when it was heard
         if self.relay and (announcements is not None or (self.relay_keep and kept is not None)):  # one hop
             # in the lane only points in the own sweep direction (a robot that turned for a point the other
             # way could leave its announcer's range and turn back: a 2-step cycle seen at the ship's bow)
             side = (np.where(e > self.approach_height * lane, 0.0, np.sign(np.broadcast_to(sweep, (n,))))
                     if self.relay_own_side else None)
-            heard = (np.full(n, np.nan) if announcements is None
-                     else relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop, side))
-            last_heard = np.full(n, t_s)
+            if announcements is not None:
+                heard = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop, side)
             if self.relay_keep and kept is not None:  # the point steered by last step, if still the nearest
                 last = kept_offsets(s, perimeter, kept, t_s, self.relay_keep_s, bm, lo, hi)
                 take_last = ~np.isnan(last) & (np.isnan(heard) | (np.abs(last) < np.abs(heard)))
@@ -360,9 +360,8 @@ class CaptureLaw:
         free = np.flatnonzero(~att)
         new_kept = None
         if self.relay and self.relay_keep:
-            keeping = relayed & ~att  # all false when nothing was heard
-            point = np.where(keeping, heard, 0.0) if keeping.any() else np.zeros(n)
-            last_heard = last_heard if keeping.any() else np.zeros(n)
+            keeping = relayed & ~att
+            point = np.where(keeping, heard, 0.0)
             new_kept = KeptPoints(np.where(keeping, np.mod(s + point, perimeter), 0.0), keeping & (point >= 0.0),
                                   keeping, np.where(keeping, last_heard, 0.0))
         return Plan(
