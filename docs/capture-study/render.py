@@ -17,7 +17,7 @@ from tugswarm.config import load_config
 from tugswarm.study import _table
 
 LABELS = {"capture-relay": "capture+relay", "capture-relay-own-side": "capture+relay+own-side",
-          "capture-relay-keep": "capture+relay+keep"}
+          "capture-relay-keep": "capture+relay+keep", "capture-relay-keep-funnel2": "capture+relay+keep+funnel2"}
 """Row files of the capture law run with options (file tag -> the name shown)."""
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
