@@ -98,8 +98,8 @@ Pure: numpy and math only. Textbook letters are allowed in this module.
 from __future__ import annotations
 
 import math
-from typing import Any
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
