@@ -69,7 +69,7 @@ from tugswarm.core.geometry import Hull
 from tugswarm.core.law_capture_arcs import (arc_coordinates, blocked_half_widths, boundary_at, edge_starts, hop_over_arcs,
                                            sees_blockers)
 from tugswarm.core.law_capture_one import capture_announcement_of_one, capture_steer_of_one, capture_velocity_of_one
-from tugswarm.core.law_capture_relay import Announcements, KeptPoints, announce, kept_offsets, relayed_offsets
+from tugswarm.core.law_capture_relay import END_SLACK_M, Announcements, KeptPoints, announce, kept_offsets, relayed_offsets
 from tugswarm.core.laws import LAWS, grouped_pairs, register_law, saturate
 
 __all__ = ["Announcements", "CaptureLaw", "KeptPoints", "Plan"]
@@ -313,8 +313,10 @@ class CaptureLaw:
             if announcements is not None:
                 heard = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop, side)
             if self.relay_keep and kept is not None:  # the point steered by last step, if still the nearest
-                last = kept_offsets(s, perimeter, kept, t_s, self.relay_keep_s, bm, lo, hi)
-                take_last = ~np.isnan(last) & (np.isnan(heard) | (np.abs(last) < np.abs(heard)))
+                last = kept_offsets(s, perimeter, kept, t_s, self.relay_keep_s, bm, lo, hi, side)
+                # nearer by more than the slack: the same point heard again (its coordinate can differ by a
+                # rounding step) is heard anew, not kept
+                take_last = ~np.isnan(last) & (np.isnan(heard) | (np.abs(last) < np.abs(heard) - END_SLACK_M))
                 heard = np.where(take_last, last, heard)
                 last_heard = np.where(take_last, kept.heard_s, t_s)
             relayed = ~free_here & ~ok_r & ~ok_l & ~np.isnan(heard)

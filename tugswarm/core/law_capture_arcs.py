@@ -11,12 +11,15 @@ from numpy.typing import NDArray
 
 from tugswarm.core.geometry import Hull
 
-__all__ = ["END_SLACK_M", "arc_coordinates", "blocked_half_widths", "boundary_at", "edge_starts", "hop_over_arcs",
+__all__ = ["END_SLACK_M", "KEEP_EPS_S", "arc_coordinates", "blocked_half_widths", "boundary_at", "edge_starts", "hop_over_arcs",
            "sees_blockers"]
 
 END_SLACK_M = 1e-9
 """The relay (``law_capture_relay.py``): an announced point within this of the end of a blocked arc the
 listener sees counts as free (it is that end, computed by another robot: round-off)."""
+KEEP_EPS_S = 1e-9
+"""The relay's kept point (``relay_keep``) expires once it was last heard ``relay_keep_s - KEEP_EPS_S`` or
+more ago, so that the rounding of ``t = step x dt`` does not decide whether it lasts one step more."""
 
 
 def edge_starts(hull: Hull) -> NDArray[np.float64]:

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
-from tugswarm.core.law_capture_arcs import END_SLACK_M, edge_starts
+from tugswarm.core.law_capture_arcs import END_SLACK_M, KEEP_EPS_S, edge_starts
 
 if TYPE_CHECKING:
     from tugswarm.core.law_capture import CaptureLaw
@@ -419,9 +419,10 @@ def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_
             side = 0.0 if e > law.approach_height * lane or not law.relay_own_side else _sign(sweep)
             relay = _relayed(s0, perimeter, heard, arcs, law.relay_hop, side) if heard else None
             last_heard = t_s
-            if law.relay and law.relay_keep and kept is not None and t_s - kept[2] < law.relay_keep_s:
-                last = _relayed(s0, perimeter, [(kept[0], None) if kept[1] else (None, kept[0])], arcs, True, 0.0)
-                if last is not None and (relay is None or abs(last) < abs(relay)):
+            if (law.relay and law.relay_keep and kept is not None and math.isfinite(kept[0])
+                    and t_s - kept[2] < law.relay_keep_s - KEEP_EPS_S):
+                last = _relayed(s0, perimeter, [(kept[0], None) if kept[1] else (None, kept[0])], arcs, True, side)
+                if last is not None and (relay is None or abs(last) < abs(relay) - END_SLACK_M):
                     relay, last_heard = last, kept[2]  # the point steered by last step, still the nearest
             if relay is not None:  # one hop: a neighbour's verified free point (law_capture_relay.py)
                 delta, relayed = relay, True

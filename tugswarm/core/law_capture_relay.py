@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from tugswarm.core.field_batch import neighbour_pairs
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
-from tugswarm.core.law_capture_arcs import END_SLACK_M, arc_coordinates, blocked_half_widths, hop_over_arcs, sees_blockers
+from tugswarm.core.law_capture_arcs import END_SLACK_M, KEEP_EPS_S, arc_coordinates, blocked_half_widths, hop_over_arcs, sees_blockers
 
 if TYPE_CHECKING:
     from tugswarm.core.law_capture import CaptureLaw
@@ -214,11 +214,13 @@ def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int
 
 
 def kept_offsets(s: NDArray[np.float64], perimeter: float, kept: KeptPoints, t_s: float, keep_s: float,
-                 bm: NDArray[np.int64], lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[np.float64]:
+                 bm: NDArray[np.int64], lo: NDArray[np.float64], hi: NDArray[np.float64],
+                 side: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
     """(M,) per robot the arc offset of its kept point, moved on (in the direction it lay) past the blocked
     arcs the robot sees if it has been taken; NaN where none is kept, it was last heard ``keep_s`` or more
-    before ``t_s``, or it is taken with nothing free beyond in view."""
-    rows = np.flatnonzero(kept.ok & (t_s - kept.heard_s < keep_s))
+    before ``t_s``, it is taken with nothing free beyond in view, or it is not on the robot's ``side``
+    (:func:`relayed_offsets`)."""
+    rows = np.flatnonzero(kept.ok & (t_s - kept.heard_s < keep_s - KEEP_EPS_S))
     as_heard = Announcements(np.where(kept.up, kept.s, 0.0), np.where(kept.up, 0.0, kept.s),
                              kept.ok & kept.up, kept.ok & ~kept.up)
-    return relayed_offsets(s, perimeter, rows, rows, as_heard, bm, lo, hi, True)
+    return relayed_offsets(s, perimeter, rows, rows, as_heard, bm, lo, hi, True, side)
