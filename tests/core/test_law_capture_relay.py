@@ -271,13 +271,35 @@ def test_a_kept_point_taken_meanwhile_is_moved_on_past_what_the_robot_sees() -> 
     assert abs(plan.kept.s[0] - (7.5 + 0.704)) < TOL and plan.kept.heard_s[0] == 1.0  # moved on, not heard anew
 
 
+KEEPS = {"keep": KEEP, "own-side": CaptureLaw(relay=True, relay_keep=True, relay_own_side=True),
+         "own-side-1": CaptureLaw(relay=True, relay_keep=True, relay_own_side=True, own_index=1),
+         "no-hop": CaptureLaw(relay=True, relay_keep=True, relay_hop=False),
+         "short": CaptureLaw(relay=True, relay_keep=True, relay_keep_s=0.05)}
+
+
 @settings(derandomize=True, max_examples=80, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.sampled_from(sorted(HULLS)), st.sampled_from(sorted(PARAMS)), st.floats(0.0, 2.0))
-def test_both_forms_agree_on_the_kept_point(seed, hull_name, params_name, age) -> None:
-    hull, params = HULLS[hull_name], PARAMS[params_name]
-    world, att = _world(seed, hull, params, KEEP)
-    heard = KEEP.announce(world, att, hull, params)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(sorted(HULLS)), st.sampled_from(sorted(PARAMS)), st.floats(0.0, 2.0),
+       st.sampled_from(sorted(KEEPS)), st.sampled_from(["heard", "none", "nothing"]))
+def test_both_forms_agree_on_the_kept_point(seed, hull_name, params_name, age, law_name, hearing) -> None:
+    _agree_kept(seed, HULLS[hull_name], PARAMS[params_name], age, KEEPS[law_name], hearing)
+
+
+def test_the_kept_point_agreement_reaches_a_kept_point() -> None:
+    """The agreement above means something only if robots in it steer by a kept point, not only by one heard."""
+    used = sum(_agree_kept(seed, RECT, TUGS, 0.3, KEEP, hearing) for seed in range(30) for hearing in ("heard", "nothing"))
+    assert used >= 10, used
+
+
+def _agree_kept(seed: int, hull: Hull, params: FieldParams, age: float, law: CaptureLaw, hearing: str) -> int:
+    """One-robot form against batch with a random kept point per free robot; how many steered by the kept one.
+
+    ``hearing``: the announcements made ("heard"), announcements with nothing in them ("nothing"), or none
+    at all ("none": the batch's None, the one-robot form's None)."""
+    world, att = _world(seed, hull, params, law)
+    made = law.announce(world, att, hull, params)
+    heard = made if hearing == "heard" else Announcements.none(len(world))
     rng = np.random.default_rng(seed)
+    used = 0
     for i in np.flatnonzero(~att):
         order = np.concatenate(([i], np.delete(np.arange(len(world)), i)))
         pos, flags, ann = world[order], att[order], heard.take(order)
@@ -285,14 +307,17 @@ def test_both_forms_agree_on_the_kept_point(seed, hull_name, params_name, age) -
         kept = KeptPoints.none(m).put(np.array([0]), KeptPoints(np.array([rng.uniform(0.0, hull.perimeter)]),
                                                                  np.array([rng.random() < 0.5]), np.array([True]),
                                                                  np.array([5.0 - age])))
-        batch_u, batch_kept = KEEP.steer(pos, flags, hull, params, announcements=ann, kept=kept, t_s=5.0)
-        one_u, one_kept = KEEP.steer_of_one(pos[0], pos[1:], flags[1:], hull, params, _pairs(ann, range(1, m)),
-                                            _kept_pair(kept), 5.0)
+        batch_ann = None if hearing == "none" else ann
+        one_ann = None if hearing == "none" else _pairs(ann, range(1, m))
+        batch_u, batch_kept = law.steer(pos, flags, hull, params, announcements=batch_ann, kept=kept, t_s=5.0)
+        one_u, one_kept = law.steer_of_one(pos[0], pos[1:], flags[1:], hull, params, one_ann, _kept_pair(kept), 5.0)
         np.testing.assert_allclose(one_u, batch_u[0], rtol=0.0, atol=TOL, err_msg=f"seed {seed} robot {i}")
         assert (one_kept is None) == (not batch_kept.ok[0])
         if one_kept is not None:
             assert abs((one_kept[0] - batch_kept.s[0] + 0.5 * hull.perimeter) % hull.perimeter - 0.5 * hull.perimeter) < TOL
             assert one_kept[1:] == (bool(batch_kept.up[0]), float(batch_kept.heard_s[0]))
+            used += one_kept[2] != 5.0
+    return used
 
 
 def test_the_ship_trial_that_never_grasped_with_the_relay_grasps_with_the_kept_point() -> None:
@@ -309,3 +334,52 @@ def test_the_ship_trial_that_never_grasped_with_the_relay_grasps_with_the_kept_p
     kept = simulate(starts, cfg.hull, cfg.field, dataclasses.replace(law, relay=True, relay_keep=True), sim)
     assert alone.attached.sum() == 19 and not np.isfinite(alone.time_to_grasp_s[0])
     assert kept.attached.all() and kept.time_to_grasp_s[0] < 20.0
+
+
+def test_the_same_point_heard_again_is_heard_anew() -> None:
+    # a robot in the lane over a chain of five on fleet10's barge, drifting along and hearing the chain's ends
+    # (those whose announcer is in its range): whenever the point it steers by is one it hears now, its heard
+    # time is now (the kept copy of the same point, one rounding step nearer, used to win and leave it
+    # stale: review of 22d308f)
+    rng = np.random.default_rng(0)
+    rho, lane, per = TUGS.robot_radius, KEEP.spacing(TUGS)[2], RECT.perimeter
+    steered = 0
+    for _ in range(60):
+        c = rng.uniform(0.0, per)
+        chain = [(c + d) % per for d in (-1.42, -0.71, 0.0, 0.71, 1.42)]
+        world = np.array([_at(RECT, c, rho + lane)] + [_at(RECT, x, rho + 0.01) for x in chain])
+        att = np.array([False] + [True] * 5)
+        made = KEEP.announce(world, att, RECT, TUGS)
+        s, kept, v = c + rng.uniform(-0.2, 0.2), None, rng.choice([-0.013, 0.013])
+        for step in range(12):
+            t = step * 0.05
+            world[0] = _at(RECT, s % per, rho + lane)
+            heard_now = KEEP.plan(world, att, RECT, TUGS, announcements=made)  # what it hears, nothing kept
+            _, one = KEEP.steer_of_one(world[0], world[1:], att[1:], RECT, TUGS, _pairs(made, range(1, 6)),
+                                       _kept_pair(kept), t)
+            plan = KEEP.plan(world, att, RECT, TUGS, announcements=made, kept=kept, t_s=t)
+            kept = plan.kept
+            assert one == _kept_pair(kept)
+            if kept.ok[0] and heard_now.relayed[0] and abs(heard_now.delta[0] - plan.delta[0]) < 1e-6:
+                steered += 1  # steering by a point heard now (not one whose announcer left its range)
+                assert kept.heard_s[0] == t, (c, t, kept.heard_s[0])
+            s += v
+    assert steered > 300
+
+
+def test_a_kept_point_on_the_other_side_is_not_taken_with_own_side() -> None:
+    # relay_own_side: a robot in the lane takes only points in its own sweep direction, kept ones included
+    world, att = _chain(6.02, [4.6, 5.31, 6.02, 6.73, 7.44])
+    law = CaptureLaw(relay=True, relay_keep=True, relay_own_side=True, own_index=1)  # sweeps clockwise
+    made = law.announce(world, att, RECT, TUGS)
+    ccw_kept = KeptPoints(np.array([made.s_ccw[5]] + [0.0] * 5), np.array([True] + [False] * 5),
+                          np.array([True] + [False] * 5), np.array([3.0] + [0.0] * 5))
+    plan = law.plan(world, att, RECT, TUGS, announcements=Announcements.none(6), kept=ccw_kept, t_s=3.2)
+    assert not plan.relayed[0] and plan.delta[0] == -1e300  # its own clockwise sweep, not the kept ccw point
+    u, kept = law.steer_of_one(world[0], world[1:], att[1:], RECT, TUGS, _pairs(Announcements.none(6), range(1, 6)),
+                               _kept_pair(ccw_kept), 3.2)
+    np.testing.assert_allclose(u, law.steer(world, att, RECT, TUGS, announcements=Announcements.none(6),
+                                            kept=ccw_kept, t_s=3.2)[0][0], rtol=0.0, atol=TOL)
+    assert kept is None
+    same = KEEP.plan(world, att, RECT, TUGS, announcements=Announcements.none(6), kept=ccw_kept, t_s=3.2)
+    assert same.relayed[0]  # without relay_own_side it is kept
