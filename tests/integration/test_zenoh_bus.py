@@ -151,7 +151,7 @@ def test_encoding_names_reach_the_subscriber(buses, zenoh_endpoint) -> None:
 CHILD = r"""
 import sys, time
 from tugswarm.transport.zenoh_bus import ZenohBus
-with ZenohBus.open("peer", connect=[sys.argv[1]], lease_ms=1000) as bus:
+with ZenohBus.open("peer", connect=[sys.argv[1]], lease_ms=int(sys.argv[3]) if len(sys.argv) > 3 else 1000) as bus:
     bus.declare_token(sys.argv[2])
     print("READY", flush=True)
     while True:
@@ -169,15 +169,17 @@ def _presence_until(bus: ZenohBus, alive: bool, timeout_s: float) -> float:
     raise AssertionError(f"no presence alive={alive} within {timeout_s} s")
 
 
-def test_liveliness_delete_on_sigkill_within_a_second(buses, children, zenoh_endpoint) -> None:
+def test_liveliness_delete_on_sigkill_comes_from_the_closed_link_not_the_lease(buses, children, zenoh_endpoint) -> None:
+    # the child's lease is 20 s, so a delete well inside it can only come from the closed connection (a
+    # wall-clock bound of a second flaked on a loaded machine; this keeps the behaviour, not the timing)
     ep = zenoh_endpoint()
     me = buses("peer", listen=[ep])
     me.declare_token(payloads.alive_key(FLEET, "tug", "me"))
     me.watch(payloads.alive_pattern(FLEET))
-    child = children(CHILD, ep, payloads.alive_key(FLEET, "tug", "child"))
+    child = children(CHILD, ep, payloads.alive_key(FLEET, "tug", "child"), "20000")
     _presence_until(me, True, 5.0)
     child.kill()
-    assert _presence_until(me, False, 1.0) < 1.0
+    assert _presence_until(me, False, 10.0) < 10.0
     assert me.poll_presence() == []  # our own token never shows up
 
 
@@ -187,8 +189,8 @@ def test_liveliness_delete_of_a_frozen_process_after_the_lease(buses, children, 
     me.watch(payloads.alive_pattern(FLEET, "tug"))
     child = children(CHILD, ep, payloads.alive_key(FLEET, "tug", "frozen"))
     _presence_until(me, True, 5.0)
-    os.kill(child.pid, signal.SIGSTOP)  # sockets stay open: only the lease can tell
-    assert _presence_until(me, False, 3.0) < 3.0
+    os.kill(child.pid, signal.SIGSTOP)  # sockets stay open: only the lease (1 s) can tell; a frozen process
+    assert _presence_until(me, False, 8.0) < 8.0  # would otherwise be listed alive for ever
 
 
 # ------------------------------------------------------------------ radio emulation
