@@ -11,8 +11,8 @@ from numpy.typing import NDArray
 
 from tugswarm.core.geometry import Hull
 
-__all__ = ["END_SLACK_M", "KEEP_EPS_S", "arc_coordinates", "blocked_half_widths", "boundary_at", "edge_starts", "hop_over_arcs",
-           "sees_blockers"]
+__all__ = ["END_SLACK_M", "KEEP_EPS_S", "arc_coordinates", "blocked_half_widths", "boundary_at", "edge_starts",
+           "hop_over_arcs", "sees_blockers"]
 
 END_SLACK_M = 1e-9
 """The relay (``law_capture_relay.py``): an announced point within this of the end of a blocked arc the

@@ -38,7 +38,8 @@ from numpy.typing import NDArray
 from tugswarm.core.field_batch import neighbour_pairs
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
-from tugswarm.core.law_capture_arcs import END_SLACK_M, KEEP_EPS_S, arc_coordinates, blocked_half_widths, hop_over_arcs, sees_blockers
+from tugswarm.core.law_capture_arcs import (END_SLACK_M, KEEP_EPS_S, arc_coordinates, blocked_half_widths, hop_over_arcs,
+                                           sees_blockers)
 
 if TYPE_CHECKING:
     from tugswarm.core.law_capture import CaptureLaw
