@@ -66,8 +66,7 @@ from numpy.typing import NDArray
 from tugswarm.core.field_batch import neighbour_pairs
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
-from tugswarm.core.law_capture_arcs import (arc_coordinates, blocked_half_widths, boundary_at, edge_starts, hop_over_arcs,
-                                           sees_blockers)
+from tugswarm.core.law_capture_arcs import boundary_at, edge_starts, hop_over_arcs, hull_view, sees_blockers
 from tugswarm.core.law_capture_one import capture_announcement_of_one, capture_steer_of_one, capture_velocity_of_one
 from tugswarm.core.law_capture_relay import END_SLACK_M, Announcements, KeptPoints, announce, kept_offsets, relayed_offsets
 from tugswarm.core.laws import LAWS, grouped_pairs, register_law, saturate
@@ -254,13 +253,9 @@ class CaptureLaw:
         c_safe, landing, lane, claim = self.spacing(params)
         perimeter = hull.perimeter
 
-        proj = hull.closest_boundary_points(p)
-        sd = proj.signed_distance
-        e = sd - rho
-        s, edge, offset = arc_coordinates(hull, proj.point, proj.on_edge, proj.index)
+        proj, sd, e, s, edge, offset, ahead, behind = hull_view(hull, p, rho, landing)
         normal = proj.normal
         tangent = np.column_stack((-normal[:, 1], normal[:, 0]))
-        ahead, behind = blocked_half_widths(hull, edge, offset, proj.point, landing)
 
         if groups is None:
             pi, pj, dx, dy, dist = neighbour_pairs(p, params)

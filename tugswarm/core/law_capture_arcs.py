@@ -6,12 +6,14 @@ The arc coordinate ``s`` runs counter-clockwise along the hull boundary from ver
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 from numpy.typing import NDArray
 
 from tugswarm.core.geometry import Hull
 
-__all__ = ["END_SLACK_M", "KEEP_EPS_S", "arc_coordinates", "blocked_half_widths", "boundary_at", "edge_starts",
+__all__ = ["END_SLACK_M", "KEEP_EPS_S", "HullView", "arc_coordinates", "hull_view", "blocked_half_widths", "boundary_at", "edge_starts",
            "hop_over_arcs", "sees_blockers"]
 
 END_SLACK_M = 1e-9
@@ -25,6 +27,33 @@ more ago, so that the rounding of ``t = step x dt`` does not decide whether it l
 def edge_starts(hull: Hull) -> NDArray[np.float64]:
     """(K,) arc coordinate of each vertex (the start of the edge leaving it) [m]."""
     return np.concatenate(([0.0], np.cumsum(hull.edge_lengths)[:-1]))
+
+
+class HullView(NamedTuple):
+    """Each robot's place relative to the hull: what the capture law's plan and its relay start from."""
+
+    proj: Any
+    """The closest boundary points (``Hull.closest_boundary_points``)."""
+    sd: NDArray[np.float64]
+    """Signed distance of the centre to the hull [m]."""
+    clearance: NDArray[np.float64]
+    """``sd - robot_radius`` [m]."""
+    s: NDArray[np.float64]
+    edge: NDArray[np.int64]
+    offset: NDArray[np.float64]
+    """Arc coordinate of the projection, its edge and the offset along that edge (:func:`arc_coordinates`)."""
+    ahead: NDArray[np.float64]
+    behind: NDArray[np.float64]
+    """Half widths of the arc a robot landed there would block (:func:`blocked_half_widths`)."""
+
+
+def hull_view(hull: Hull, points: NDArray[np.float64], robot_radius: float, landing: float) -> HullView:
+    """:class:`HullView` of (M, 2) ``points`` for a landing spacing ``landing`` [m]."""
+    proj = hull.closest_boundary_points(points)
+    sd = proj.signed_distance
+    s, edge, offset = arc_coordinates(hull, proj.point, proj.on_edge, proj.index)
+    ahead, behind = blocked_half_widths(hull, edge, offset, proj.point, landing)
+    return HullView(proj, sd, sd - robot_radius, s, edge, offset, ahead, behind)
 
 
 def arc_coordinates(hull: Hull, point: NDArray[np.float64], on_edge: NDArray[np.bool_],

@@ -29,8 +29,8 @@ two agree. Pure: numpy only.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,8 +38,7 @@ from numpy.typing import NDArray
 from tugswarm.core.field_batch import neighbour_pairs
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
-from tugswarm.core.law_capture_arcs import (END_SLACK_M, KEEP_EPS_S, arc_coordinates, blocked_half_widths, hop_over_arcs,
-                                           sees_blockers)
+from tugswarm.core.law_capture_arcs import END_SLACK_M, KEEP_EPS_S, hop_over_arcs, hull_view, sees_blockers
 
 if TYPE_CHECKING:
     from tugswarm.core.law_capture import CaptureLaw
@@ -47,8 +46,28 @@ if TYPE_CHECKING:
 __all__ = ["Announcements", "KeptPoints", "announce", "kept_offsets", "relayed_offsets", "END_SLACK_M"]
 
 
+class _RobotRows:
+    """Per-robot arrays, one field each, all of length M: select rows, or replace them in a copy."""
+
+    __slots__ = ()
+
+    def __len__(self) -> int:
+        return len(getattr(self, fields(self)[0].name))  # type: ignore[arg-type]
+
+    def take(self, rows: NDArray[np.int64]) -> Any:
+        """The entries of ``rows``, in that order."""
+        return type(self)(*(getattr(self, f.name)[rows] for f in fields(self)))  # type: ignore[arg-type]
+
+    def put(self, rows: NDArray[np.int64], other: Any) -> Any:
+        """A copy with ``rows`` replaced by ``other``'s entries (same length as ``rows``)."""
+        out = type(self)(*(getattr(self, f.name).copy() for f in fields(self)))  # type: ignore[arg-type]
+        for f in fields(self):  # type: ignore[arg-type]
+            getattr(out, f.name)[rows] = getattr(other, f.name)
+        return out
+
+
 @dataclass(frozen=True, slots=True, eq=False)
-class Announcements:
+class Announcements(_RobotRows):
     """Per robot (arrays of length M): the announced free points, arc coordinates [m] and validity.
 
     An invalid entry's coordinate is 0.0 (never NaN: it goes on the wire). Only attached robots announce.
@@ -64,22 +83,8 @@ class Announcements:
         """Nothing announced by any of ``n`` robots."""
         return Announcements(np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
 
-    def __len__(self) -> int:
-        return len(self.s_ccw)
-
-    def take(self, rows: NDArray[np.int64]) -> "Announcements":
-        """The announcements of ``rows``, in that order."""
-        return Announcements(self.s_ccw[rows], self.s_cw[rows], self.ok_ccw[rows], self.ok_cw[rows])
-
-    def put(self, rows: NDArray[np.int64], other: "Announcements") -> "Announcements":
-        """A copy with ``rows`` replaced by ``other`` (same length as ``rows``)."""
-        out = Announcements(self.s_ccw.copy(), self.s_cw.copy(), self.ok_ccw.copy(), self.ok_cw.copy())
-        out.s_ccw[rows], out.s_cw[rows], out.ok_ccw[rows], out.ok_cw[rows] = other.s_ccw, other.s_cw, other.ok_ccw, other.ok_cw
-        return out
-
-
 @dataclass(frozen=True, slots=True, eq=False)
-class KeptPoints:
+class KeptPoints(_RobotRows):
     """Per robot (arrays of length M): the relayed landing point it steered by at its last step
     (:attr:`CaptureLaw.relay_keep <tugswarm.core.law_capture.CaptureLaw.relay_keep>`).
 
@@ -97,19 +102,6 @@ class KeptPoints:
         """No point kept by any of ``n`` robots."""
         return KeptPoints(np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n))
 
-    def __len__(self) -> int:
-        return len(self.s)
-
-    def take(self, rows: NDArray[np.int64]) -> "KeptPoints":
-        """The kept points of ``rows``, in that order."""
-        return KeptPoints(self.s[rows], self.up[rows], self.ok[rows], self.heard_s[rows])
-
-    def put(self, rows: NDArray[np.int64], other: "KeptPoints") -> "KeptPoints":
-        """A copy with ``rows`` replaced by ``other`` (same length as ``rows``)."""
-        out = KeptPoints(self.s.copy(), self.up.copy(), self.ok.copy(), self.heard_s.copy())
-        out.s[rows], out.up[rows], out.ok[rows], out.heard_s[rows] = other.s, other.up, other.ok, other.heard_s
-        return out
-
 
 def announce(law: "CaptureLaw", positions: NDArray[np.float64], attached: NDArray[np.bool_], hull: Hull,
              params: FieldParams, groups: NDArray[np.int64] | None = None) -> Announcements:
@@ -123,11 +115,7 @@ def announce(law: "CaptureLaw", positions: NDArray[np.float64], attached: NDArra
     rho = params.robot_radius
     _, landing, _, claim = law.spacing(params)
     perimeter = hull.perimeter
-    proj = hull.closest_boundary_points(p)
-    sd = proj.signed_distance
-    e = sd - rho
-    s, edge, offset = arc_coordinates(hull, proj.point, proj.on_edge, proj.index)
-    ahead, behind = blocked_half_widths(hull, edge, offset, proj.point, landing)
+    proj, sd, e, s, _, _, ahead, behind = hull_view(hull, p, rho, landing)
     if groups is None:
         pi, pj, _, _, _ = neighbour_pairs(p, params)
     else:

@@ -115,8 +115,7 @@ def velocity_of_one(
     ``announcements``: per neighbour what it announced (the ``capture`` law's relay: a ``(ccw, cw)`` pair
     of arc coordinates or None), handed to a law whose ``hears_announcements`` is true (its one-robot form
     takes them as ``announcements=``); other laws never see them."""
-    nbrs = np.asarray(neighbours, dtype=float).reshape(-1, 2)
-    attached_n = np.zeros(len(nbrs), dtype=bool) if neighbours_attached is None else np.asarray(neighbours_attached, dtype=bool)
+    nbrs, attached_n = _neighbour_arrays(neighbours, neighbours_attached)
     one = getattr(law, "velocity_of_one", None)
     if one is not None:
         if announcements is not None and getattr(law, "hears_announcements", False):
@@ -139,15 +138,22 @@ def steer_of_one(
     kept: Any = None,
     t_s: float = 0.0,
 ) -> tuple[NDArray[np.float64], Any]:
-    """:func:`velocity_of_one` and what the law keeps for the robot's next step: the ``capture`` law with
-    ``relay_keep`` keeps the relayed point it steers by (its ``steer_of_one``, fed ``kept`` from the step
-    before and the time ``t_s`` [s]); every other law keeps nothing (None)."""
-    if getattr(law, "relay_keep", False) and getattr(law, "hears_announcements", False):
-        nbrs = np.asarray(neighbours, dtype=float).reshape(-1, 2)
-        attached_n = np.zeros(len(nbrs), dtype=bool) if neighbours_attached is None else np.asarray(neighbours_attached, dtype=bool)
-        u, kept_now = law.steer_of_one(own, nbrs, attached_n, hull, params, announcements, kept, t_s)  # type: ignore[attr-defined]
-        return np.asarray(u, dtype=float), kept_now
-    return velocity_of_one(law, own, neighbours, neighbours_attached, hull, params, field, announcements), None
+    """:func:`velocity_of_one` and what the law keeps for the robot's next step: a law with a
+    ``steer_of_one`` form (the ``capture`` law: with ``relay_keep`` the relayed point it steers by, fed
+    ``kept`` from the step before and the time ``t_s`` [s]) says what; every other law keeps nothing (None)."""
+    steer = getattr(law, "steer_of_one", None)
+    if steer is None:
+        return velocity_of_one(law, own, neighbours, neighbours_attached, hull, params, field, announcements), None
+    nbrs, attached_n = _neighbour_arrays(neighbours, neighbours_attached)
+    u, kept_now = steer(own, nbrs, attached_n, hull, params, announcements, kept, t_s)
+    return np.asarray(u, dtype=float), kept_now
+
+
+def _neighbour_arrays(neighbours: Any, neighbours_attached: Any) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """(M, 2) neighbour positions and (M,) attached flags (None: none attached)."""
+    nbrs = np.asarray(neighbours, dtype=float).reshape(-1, 2)
+    attached_n = np.zeros(len(nbrs), dtype=bool) if neighbours_attached is None else np.asarray(neighbours_attached, dtype=bool)
+    return nbrs, attached_n
 
 
 def saturate(velocity: NDArray[np.float64], speed_limit_mps: Any) -> NDArray[np.float64]:

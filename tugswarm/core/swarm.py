@@ -294,6 +294,7 @@ def simulate(
     queue: deque[tuple[int, Any]] = deque()  # (first step that hears it, announcements of every robot)
     heard: Any = None
     kept: Any = None  # each robot's kept relayed point (a law with relay_keep)
+    steer = getattr(law, "steer", None)  # a law that also says what each robot keeps for its next step
     for step in range(1, steps + 1):
         running = ~stalled
         if sim.stop_when_grasped:
@@ -318,12 +319,13 @@ def simulate(
             heard = queue.popleft()[1]
         if heard is None:
             vel = law.velocities(flat, sub_att.reshape(-1), hull, params, groups)
-        elif getattr(law, "relay_keep", False):  # the law keeps each robot's relayed point between steps
-            vel, kept_now = law.steer(flat, sub_att.reshape(-1), hull, params, groups, heard.take(rows),
-                                      None if kept is None else kept.take(rows), (step - 1) * sim.dt_s)
-            kept = (type(kept_now).none(trials * n) if kept is None else kept).put(rows, kept_now)
-        else:
+        elif steer is None:
             vel = law.velocities(flat, sub_att.reshape(-1), hull, params, groups, announcements=heard.take(rows))
+        else:
+            vel, kept_now = steer(flat, sub_att.reshape(-1), hull, params, groups, heard.take(rows),
+                                  None if kept is None else kept.take(rows), (step - 1) * sim.dt_s)
+            if kept_now is not None:
+                kept = (type(kept_now).none(trials * n) if kept is None else kept).put(rows, kept_now)
         if np.isfinite(limit).any():
             vel = saturate(vel, np.tile(limit, ta))
         vel = vel.reshape(ta, n, 2)
