@@ -66,3 +66,16 @@ def test_an_unverified_vertex_does_not_make_a_robot_chatter() -> None:
     start = start_positions(cfg, 1000, 1)[89]
     res = simulate(start, cfg.hull, cfg.field, CaptureLaw(), swarm_params(cfg))
     assert res.attached.all() and res.collisions.sum() == 0
+
+
+def test_of_two_equal_free_vertices_the_robot_takes_the_nearer_one_it_verifies() -> None:
+    """A rectangle's four vertices have the same |rbar|. Robot 0 holds on the top edge at x = 0.45; robot 1,
+    arriving over the middle, escapes to the end of its blocked arc at x = -0.25 (|rbar| 0.47), beyond which
+    the landing stretch holds the top-left vertex (0.85 of arc on) and, round it, the bottom-left one (1.65
+    on). The better vertex is the nearer of the two, which the robot verifies as it comes down. (Before, the
+    first of the equal vertices in the hull's order was taken, the bottom-left one here; it was never
+    verified and the robot landed at the chain end, |r| 0.73: fleet6's trial 166 of 200 lost a corner so.)"""
+    res = _land(CaptureLaw(), [[0.45, 0.66], [0.0, 1.6]], attached=1)
+    assert res.attached.all()
+    x, y = res.final_positions[0, 1]
+    assert x < -1.1 and y > 0.4 and np.hypot(x, y) > 1.39  # round the top-left corner, near its diagonal

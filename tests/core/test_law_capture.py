@@ -320,3 +320,27 @@ def test_capture_law_attaches_every_robot_from_the_paper_stall() -> None:
     d[np.arange(20), np.arange(20)] = np.inf
     newly = ~attached
     assert d[newly].min() >= CaptureLaw().spacing(PAPER)[0]
+
+
+def test_a_free_point_past_a_short_edge_is_verified_through_both_its_vertices() -> None:
+    """fleet6's barge (2.2 x 0.8), a tug held at the top-left corner, 0.045 clear of it in its normal cone. The
+    free point D = 0.704 counter-clockwise lies on the 0.8 m left edge; its blocked arc reaches 0.697 along the
+    bottom edge, past the next vertex. Its blockers are at most 1.74 away, within the 2 m range: the chord
+    through the bottom-left vertex bounds those beyond it (0.99 + 0.78), the chord through the tug's own vertex
+    those on the short edge (0.30 + 0.88). With one vertex only (the tug's own, all the rest ``X + h``) the
+    bound was 2.15 and the tug could not announce the point."""
+    hull = Hull.rectangle(2.2, 0.8)
+    rho, radius, height = 0.25, 0.704, 0.109375
+    corner = np.array([-1.1, 0.4])
+    normal = np.array([[-0.8386802, 0.5446242]])
+    robot = corner + 0.2952212 * normal
+    proj = hull.closest_boundary_points(robot)
+    s, _, _ = arc_coordinates(hull, proj.point, proj.on_edge, proj.index)
+    args = (hull, proj.normal, proj.signed_distance, s, np.array([radius]), +1, radius, rho, height)
+    assert sees_blockers(*args, 2.0)[0]
+    assert not sees_blockers(*args, 1.7)[0]
+    # the farthest possible blocker: on the bottom edge 0.697 past its left vertex, lifted rho + height
+    target, _, _ = boundary_at(hull, s + radius)
+    x_far = -1.1 + np.sqrt(radius ** 2 - (target[0, 1] + 0.4) ** 2)
+    far = np.array([x_far, -0.4 - rho - height])
+    assert np.hypot(*(far - robot[0])) < 1.75

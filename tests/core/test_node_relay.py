@@ -17,6 +17,7 @@ from tugswarm.codec import payloads
 from tugswarm.core.commands import PublishKind
 from tugswarm.core.events import Received
 from tugswarm.core.law_capture import CaptureLaw
+from tugswarm.core.law_capture_arcs import blocked_half_widths
 from tugswarm.core.law_capture_one import capture_announcement_of_one
 from tugswarm.core.messages import Phase as WirePhase
 from tugswarm.core.messages import TugState
@@ -43,10 +44,15 @@ def test_an_attached_tug_announces_what_it_verifies_and_a_free_one_announces_not
     assert loop.core.phase is Phase.ATTACHED
     last = states[-1]
     # it docked at the north-east corner (the grasp ascent: vertex (1, 0.35), arc coordinate 0.7); alone, it
-    # announces the point D along the top edge, which it verifies, and not the one round the next corner
-    assert last.attached and last.relay_ccw_m is not None
+    # announces the point D along the top edge and the end of its own blocked arc clockwise, round the
+    # south-east corner (verified through both vertices of the 0.7 m edge: the chord bound past two
+    # vertices; with one vertex only it was not)
+    assert last.attached and last.relay_ccw_m is not None and last.relay_cw_m is not None
     _, landing, _, _ = loop.core.law.spacing(CFG.field)
     assert abs(last.relay_ccw_m - (0.7 + landing)) < 1e-9
+    corner = np.array([[1.0, 0.35]])
+    _, behind = blocked_half_widths(CFG.hull, np.array([1]), np.zeros(1), corner, landing)
+    assert abs((0.7 - last.relay_cw_m) % CFG.hull.perimeter - behind[0]) < 1e-9 and behind[0] > 0.7
     ctl = loop.core.control
     assert ctl is not None
     expected = capture_announcement_of_one(loop.core.law, ctl.body_position_m, np.zeros((0, 2)), np.zeros(0, dtype=bool),
@@ -54,7 +60,7 @@ def test_an_attached_tug_announces_what_it_verifies_and_a_free_one_announces_not
     assert (last.relay_ccw_m, last.relay_cw_m) == expected
     wire = payloads.encode(last)
     back = payloads.decode("tug-state", wire)  # (float32 velocities, covariances and yaw on the wire)
-    assert wire[0] == 2 and (back.relay_ccw_m, back.relay_cw_m, back.attached) == (last.relay_ccw_m, None, True)
+    assert wire[0] == 2 and (back.relay_ccw_m, back.relay_cw_m, back.attached) == (last.relay_ccw_m, last.relay_cw_m, True)
     # without the relay nothing is announced
     off = Loop(TugCore(make_config(controller__law="capture", controller__law_options={"relay": False}), "tug1"),
                ScriptedVehicle(CFG, 0.0, 0.85, yaw=-math.pi / 2))

@@ -429,9 +429,11 @@ class CaptureLaw:
         there, else beyond the verified end it heads for. Its local maxima of ``|rbar|`` are its vertices and
         its ends; the ascent (or escape) picks the nearest one, which may be a chain end in the middle of a
         long edge, ``|rbar|`` well below a free vertex a little further on. The best vertex of the stretch
-        within ``reach`` of arc replaces it when its ``|rbar|`` is higher by more than :attr:`vertex_gain`
-        and the robot *verifies* it (``sees_blockers``, as an escape end): a verified point stays verified on
-        the way, so the choice does not chatter. (Taken on what the robot merely saw, a blocker just out of
+        within ``reach`` of arc that the robot *verifies* (``sees_blockers``, as an escape end) replaces it
+        when its ``|rbar|`` is higher by more than :attr:`vertex_gain`; of equal ones (a rectangle's four) the
+        nearest. A verified point stays verified on the way, so the choice does not chatter. (Until session 7
+        only the first vertex of highest ``|rbar|`` in the hull's order was checked: on a rectangle often the
+        farther of two equal ones, unverifiable, while the nearer was free and verified.) (Taken on what the robot merely saw, a blocker just out of
         range of the vertex came into range after one step, the robot turned back to the other end of the
         stretch, lost the blocker from range and turned again: a 2-step cycle that left one ship trial of
         1000 with a robot free for the whole 120 s.)
@@ -449,21 +451,25 @@ class CaptureLaw:
         rel = np.mod(edge_starts(hull)[None, :] - s[:, None] + 0.5 * perimeter, perimeter) - 0.5 * perimeter
         with np.errstate(invalid="ignore"):
             inside = (rel > a[:, None]) & (rel < b[:, None]) & (np.abs(rel) <= reach)
-        value = np.where(inside, np.hypot(hull.vertices[:, 0], hull.vertices[:, 1])[None, :], -np.inf)
-        k = np.argmax(value, axis=1)
-        rows = np.arange(n)
-        best, x = value[rows, k], rel[rows, k]
         finite = np.isfinite(delta)
         pt, _, _ = boundary_at(hull, s + np.where(finite, delta, 0.0))
         base = np.hypot(pt[:, 0], pt[:, 1])
-        better = finite & np.isfinite(best) & (best > base * (1.0 + self.vertex_gain))
-        if better.any():
-            x0 = np.where(better, x, 0.0)
-            seen = np.where(x0 >= 0.0,
-                            sees_blockers(hull, normal, sd, s, x0, +1, landing, rho, height, reach),
-                            sees_blockers(hull, normal, sd, s, x0, -1, landing, rho, height, reach))
-            better &= seen
-        return np.where(better, x, delta)
+        vertex_value = np.hypot(hull.vertices[:, 0], hull.vertices[:, 1])
+        better = inside & finite[:, None] & (vertex_value[None, :] > (base * (1.0 + self.vertex_gain))[:, None])
+        if not better.any():
+            return delta
+        ri, ki = np.nonzero(better)
+        x = rel[ri, ki]
+        seen = np.where(x >= 0.0,
+                        sees_blockers(hull, normal[ri], sd[ri], s[ri], x, +1, landing, rho, height, reach),
+                        sees_blockers(hull, normal[ri], sd[ri], s[ri], x, -1, landing, rho, height, reach))
+        ri, ki, x = ri[seen], ki[seen], x[seen]
+        # the highest verified vertex; of equal ones (a rectangle's four) the nearest, then the first
+        order = np.lexsort((ki, np.abs(x), -vertex_value[ki]))
+        robots, first = np.unique(ri[order], return_index=True)
+        out = delta.copy()
+        out[robots] = x[order][first]
+        return out
 
     def _corner_turn(self, hull: Hull, s: NDArray[np.float64], delta: NDArray[np.float64], normal: NDArray[np.float64],
                      on_edge: NDArray[np.bool_]) -> NDArray[np.float64]:

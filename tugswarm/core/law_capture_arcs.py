@@ -163,8 +163,12 @@ def _within_via_vertex(hull: Hull, normal: NDArray[np.float64], sd: NDArray[np.f
     corner is shorter. Blockers before ``v`` (on the robot's own edge) are within ``sqrt(a^2 + drop^2)``,
     ``a`` the arc to ``v``; blockers past ``v`` within ``|r - v| + |v - q|``, where ``|v - q| <=
     sqrt(X^2 + h^2)`` while they lie on the edge leaving ``v`` (``q - v`` is then a boundary chord plus a
-    lift along that edge's normal, at right angles) and ``X + h`` beyond it. Along the lane towards ``v`` all
-    three terms shrink; inside ``v``'s normal cone they are constant.
+    lift along that edge's normal, at right angles). When the arc runs past that edge's far vertex ``v2``
+    too, the blockers on the edge are within ``|r - v| + sqrt(L^2 + h^2)`` (``L`` its length) and those
+    beyond ``v2`` within ``|r - v2|`` plus their own lifted chord from ``v2`` (``X + h`` past a third vertex);
+    this is never looser than the ``X + h`` from ``v`` it replaces (``|r - v2| <= |r - v| + L``), and it is
+    what lets a tug held at a corner of a short edge (fleet6's 0.8 m ends) verify the point round the next
+    corner. Along the lane towards ``v`` all these terms shrink; inside ``v``'s normal cone they are constant.
     """
     starts = np.concatenate(([0.0], np.cumsum(hull.edge_lengths)[:-1]))
     kk = len(hull.vertices)
@@ -175,16 +179,27 @@ def _within_via_vertex(hull: Hull, normal: NDArray[np.float64], sd: NDArray[np.f
         v_idx = np.where(offset <= 0.0, k, (k + 1) % kk)
         to_v = np.where(offset <= 0.0, 0.0, hull.edge_lengths[k] - offset)
         after = v_idx  # the edge leaving v counter-clockwise
+        v2_idx = (v_idx + 1) % kk  # the vertex at its far end, and the edge leaving that one
+        after2 = v2_idx
     else:
         v_idx = k
         to_v = offset
         after = (k - 1) % kk  # the edge ending at v, walked clockwise
+        v2_idx = after
+        after2 = (after - 1) % kk
     rbar, _, _ = boundary_at(hull, s)
     r = rbar + np.maximum(sd, 0.0)[:, None] * normal
     r_v = np.hypot(*(r - hull.vertices[v_idx]).T)
     past = np.maximum(arc - to_v, 0.0)
     h = robot_radius + height
-    v_q = np.where(past <= hull.edge_lengths[after], np.sqrt(past * past + h * h), past + h)
+    length = hull.edge_lengths[after]
+    # past the second vertex v2 as well: the blockers on the edge between v and v2 within |r - v| +
+    # sqrt(L^2 + h^2), those beyond v2 within |r - v2| + their own lifted chord (X + h past a third)
+    past2 = past - length
+    r_v2 = np.hypot(*(r - hull.vertices[v2_idx]).T)
+    v_q2 = np.where(past2 <= hull.edge_lengths[after2], np.sqrt(past2 * past2 + h * h), past2 + h)
+    two = np.maximum(np.sqrt(length * length + h * h), r_v2 + v_q2 - r_v)
+    v_q = np.where(past <= length, np.sqrt(past * past + h * h), two)
     drop = np.maximum(np.abs(sd - robot_radius), np.abs(sd - robot_radius - height))
     before = np.sqrt(np.minimum(arc, to_v) ** 2 + drop * drop)
     return (arc > to_v) & (sd > 0.0) & (np.maximum(before, r_v + v_q) <= reach)

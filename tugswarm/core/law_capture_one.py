@@ -147,16 +147,26 @@ def _within_via_vertex(g: _Geom, nx: float, ny: float, sd: float, s: float, arc:
         else:
             v_idx, to_v = (k + 1) % kk, g.lengths[k] - offset
         after = v_idx
+        v2_idx = after2 = (v_idx + 1) % kk
     else:
         v_idx, to_v, after = k, offset, (k - 1) % kk
+        v2_idx, after2 = after, (after - 1) % kk
     if not (arc > to_v and sd > 0.0):
         return False
     bx, by, _, _ = _boundary_at(g, s)
     lift = max(sd, 0.0)
-    r_v = math.hypot(bx + lift * nx - g.vx[v_idx], by + lift * ny - g.vy[v_idx])
+    rx, ry = bx + lift * nx, by + lift * ny
+    r_v = math.hypot(rx - g.vx[v_idx], ry - g.vy[v_idx])
     past = max(arc - to_v, 0.0)
     h = rho + height
-    v_q = math.sqrt(past * past + h * h) if past <= g.lengths[after] else past + h
+    length = g.lengths[after]
+    if past <= length:
+        v_q = math.sqrt(past * past + h * h)
+    else:  # past the second vertex too (law_capture_arcs._within_via_vertex)
+        past2 = past - length
+        r_v2 = math.hypot(rx - g.vx[v2_idx], ry - g.vy[v2_idx])
+        v_q2 = math.sqrt(past2 * past2 + h * h) if past2 <= g.lengths[after2] else past2 + h
+        v_q = max(math.sqrt(length * length + h * h), r_v2 + v_q2 - r_v)
     drop = _drop(sd, rho, height)
     m = min(arc, to_v)
     before = math.sqrt(m * m + drop * drop)
@@ -189,21 +199,19 @@ def _better_vertex(g: _Geom, s: float, delta: float, stretch: tuple[float, float
     and the robot verifies it; ``sight`` = ``(n_x, n_y, sd, D, rho, height)`` for ``_sees_blockers``."""
     a, b = stretch
     perimeter = g.perimeter
-    best, x = -math.inf, 0.0
+    bx, by, _, _ = _boundary_at(g, s + delta)
+    floor = math.hypot(bx, by) * (1.0 + gain)
+    better = []
     for k in range(g.k):
         rel = (g.starts[k] - s + 0.5 * perimeter) % perimeter - 0.5 * perimeter
-        if a < rel < b and abs(rel) <= reach:
-            value = math.hypot(g.vx[k], g.vy[k])
-            if value > best:  # argmax: the first of equal values
-                best, x = value, rel
-    if math.isinf(best):
-        return delta
-    bx, by, _, _ = _boundary_at(g, s + delta)
-    if not best > math.hypot(bx, by) * (1.0 + gain):
-        return delta
+        value = math.hypot(g.vx[k], g.vy[k])
+        if a < rel < b and abs(rel) <= reach and value > floor:
+            better.append((-value, abs(rel), k, rel))
     nx, ny, sd, radius, rho, height = sight
-    seen = _sees_blockers(g, nx, ny, sd, s, x, +1 if x >= 0.0 else -1, radius, rho, height, reach)
-    return x if seen else delta
+    for _, _, _, x in sorted(better):  # the highest verified vertex; of equal ones the nearest, then the first
+        if _sees_blockers(g, nx, ny, sd, s, x, +1 if x >= 0.0 else -1, radius, rho, height, reach):
+            return x
+    return delta
 
 
 def _corner_turn(g: _Geom, s: float, delta: float, nx: float, ny: float, on_edge: bool) -> float:
