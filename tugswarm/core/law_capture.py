@@ -68,7 +68,8 @@ from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
 from tugswarm.core.law_capture_arcs import boundary_at, edge_starts, hop_over_arcs, hull_view, sees_blockers
 from tugswarm.core.law_capture_one import capture_announcement_of_one, capture_steer_of_one, capture_velocity_of_one
-from tugswarm.core.law_capture_relay import END_SLACK_M, Announcements, KeptPoints, announce, kept_offsets, relayed_offsets
+from tugswarm.core.law_capture_relay import (END_SLACK_M, VALUE_TIE, Announcements, KeptPoints, announce, kept_offsets,
+                                             point_values, relayed_offsets)
 from tugswarm.core.laws import LAWS, grouped_pairs, register_law, saturate
 
 __all__ = ["Announcements", "CaptureLaw", "KeptPoints", "Plan"]
@@ -184,6 +185,14 @@ class CaptureLaw:
     announced points every other step and never land (2 of 1000 ship trials, docs/capture.md §5.2)."""
     relay_keep_s: float = 1.0
     """How long [s] a kept point that is no longer heard is still steered by (:attr:`relay_keep`)."""
+    relay_pick: str = "nearest"
+    """Which heard point a robot with no verified end of its own takes (:attr:`relay`): ``"nearest"``, or
+    ``"value"``: the one of highest ``|rbar|`` (of equal ones the nearest) when that beats the nearest one's
+    by more than :attr:`relay_pick_gain`, else the nearest; with :attr:`relay_keep` a kept point then stays
+    while no heard point has a higher ``|rbar|`` (docs/capture.md §5.5: it fills fleet50's short edges)."""
+    relay_pick_gain: float = 0.1
+    """:attr:`relay_pick` ``"value"``: the fraction by which the most valuable heard point must beat the
+    nearest one's ``|rbar|`` to be taken instead."""
     name: str = "capture"
 
     def __post_init__(self) -> None:
@@ -202,6 +211,10 @@ class CaptureLaw:
             raise ValueError(f"lane_factor: must be >= 1 (the lane passes above attached robots), got {self.lane_factor}")
         if not self.claim_fraction < 1.0:
             raise ValueError(f"claim_fraction: must be < 1, got {self.claim_fraction}")
+        if self.relay_pick not in ("nearest", "value"):
+            raise ValueError(f"relay_pick: must be 'nearest' or 'value', got {self.relay_pick!r}")
+        if not self.relay_pick_gain >= 0:
+            raise ValueError(f"relay_pick_gain: must be >= 0, got {self.relay_pick_gain}")
         if self.own_index is not None and not (isinstance(self.own_index, (int, np.integer)) and self.own_index >= 0):
             raise ValueError(f"own_index: must be an integer >= 0 or None, got {self.own_index!r}")
 
@@ -305,13 +318,24 @@ class CaptureLaw:
             # way could leave its announcer's range and turn back: a 2-step cycle seen at the ship's bow)
             side = (np.where(e > self.approach_height * lane, 0.0, np.sign(np.broadcast_to(sweep, (n,))))
                     if self.relay_own_side else None)
+            by_value = self.relay_pick == "value"
+            value_at = (lambda x: point_values(hull, s + np.nan_to_num(x))) if by_value else None  # noqa: E731
             if announcements is not None:
                 heard = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop, side)
+                if by_value:
+                    best = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop, side,
+                                           by_value=True, hull=hull)
+                    worth = ~np.isnan(best) & (value_at(best) > value_at(heard) * (1.0 + self.relay_pick_gain))
+                    heard = np.where(worth, best, heard)
             if self.relay_keep and kept is not None:  # the point steered by last step, if still the nearest
                 last = kept_offsets(s, perimeter, kept, t_s, self.relay_keep_s, bm, lo, hi, side)
-                # nearer by more than the slack: the same point heard again (its coordinate can differ by a
-                # rounding step) is heard anew, not kept
-                take_last = ~np.isnan(last) & (np.isnan(heard) | (np.abs(last) < np.abs(heard) - END_SLACK_M))
+                if by_value:  # still worth as much as what is heard (ties to the kept one: no turning between two)
+                    still = value_at(last) >= value_at(heard) - VALUE_TIE
+                else:  # nearer by more than the slack
+                    still = np.abs(last) < np.abs(heard) - END_SLACK_M
+                # the same point heard again (its coordinate can differ by a rounding step) is heard anew, not kept
+                again = np.abs(np.nan_to_num(last) - np.nan_to_num(heard)) <= END_SLACK_M
+                take_last = ~np.isnan(last) & (np.isnan(heard) | (still & ~again))
                 heard = np.where(take_last, last, heard)
                 last_heard = np.where(take_last, kept.heard_s, t_s)
             relayed = ~free_here & ~ok_r & ~ok_l & ~np.isnan(heard)

@@ -38,12 +38,13 @@ from numpy.typing import NDArray
 from tugswarm.core.field_batch import neighbour_pairs
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
-from tugswarm.core.law_capture_arcs import END_SLACK_M, KEEP_EPS_S, hop_over_arcs, hull_view, sees_blockers
+from tugswarm.core.law_capture_arcs import END_SLACK_M, KEEP_EPS_S, boundary_at, hop_over_arcs, hull_view, sees_blockers
 
 if TYPE_CHECKING:
     from tugswarm.core.law_capture import CaptureLaw
 
-__all__ = ["Announcements", "KeptPoints", "announce", "kept_offsets", "relayed_offsets", "END_SLACK_M"]
+__all__ = ["Announcements", "KeptPoints", "announce", "kept_offsets", "point_values", "relayed_offsets", "END_SLACK_M",
+           "VALUE_TIE"]
 
 
 class _RobotRows:
@@ -142,10 +143,22 @@ def announce(law: "CaptureLaw", positions: NDArray[np.float64], attached: NDArra
     return out
 
 
+VALUE_TIE = 1e-9
+"""``|rbar|`` [m] within which two points count as equally valuable (``relay_pick = "value"``): a rectangle's
+mirror points differ by a rounding step."""
+
+
+def point_values(hull: Hull, s: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``|rbar|`` [m] of the boundary points at arc coordinates ``s``: what the grasp ascent climbs."""
+    point, _, _ = boundary_at(hull, s)
+    return np.hypot(point[:, 0], point[:, 1])
+
+
 def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int64], ot: NDArray[np.int64],
                     heard: Announcements, bm: NDArray[np.int64], lo: NDArray[np.float64],
                     hi: NDArray[np.float64], hop: bool = True,
-                    side: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+                    side: NDArray[np.float64] | None = None, by_value: bool = False,
+                    hull: Hull | None = None) -> NDArray[np.float64]:
     """(M,) per robot the arc offset of the nearest announced point it may take; NaN where there is none.
 
     Args:
@@ -161,7 +174,8 @@ def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int
     state period later, if it verifies it); without, the point is dropped. ``side`` (M,): +1 / -1 keeps
     only the points counter-clockwise / clockwise of the listener (its sweep direction), 0 either (None:
     0 for all). The nearest of the rest wins; of two at the same distance either way, the
-    counter-clockwise one.
+    counter-clockwise one. ``by_value`` (with the ``hull``): of the rest, those of highest ``|rbar|``
+    (within :data:`VALUE_TIE`) first, then the nearest of them as above.
     """
     n = len(s)
     cand_i, cand_x, cand_up = [], [], []
@@ -194,6 +208,12 @@ def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int
         ci, cx = ci[~taken], cx[~taken]
     if side is not None:  # only points on the listener's own side (0: either, and a point right here)
         keep = (side[ci] == 0.0) | (np.sign(cx) == side[ci]) | (cx == 0.0)
+        ci, cx = ci[keep], cx[keep]
+    if by_value and hull is not None and len(ci):
+        value = point_values(hull, s[ci] + cx)
+        top = np.full(n, -np.inf)
+        np.maximum.at(top, ci, value)
+        keep = value >= top[ci] - VALUE_TIE
         ci, cx = ci[keep], cx[keep]
     dist = np.full(n, np.inf)
     np.minimum.at(dist, ci, np.abs(cx))
