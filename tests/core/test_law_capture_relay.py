@@ -22,6 +22,7 @@ from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
 from tugswarm.core.law_capture import CaptureLaw
 from tugswarm.core.law_capture_one import capture_announcement_of_one, capture_velocity_of_one
+from tugswarm.core.law_capture_arcs import boundary_at
 from tugswarm.core.law_capture_relay import Announcements, KeptPoints
 from tugswarm.core.laws import velocity_of_one
 from tugswarm.core.swarm import SwarmParams, random_starts, simulate
@@ -33,7 +34,9 @@ LAW = CaptureLaw(relay=True)
 LAWS = {"relay": LAW, "limited": CaptureLaw(relay=True, speed_limit_mps=0.3),
         "wide": CaptureLaw(relay=True, lane_factor=1.6, verify_slack=0.5),
         "no-parity": CaptureLaw(relay=True, sweep_by_parity=False, approach_height=np.inf),
-        "no-hop": CaptureLaw(relay=True, relay_hop=False), "own-side": CaptureLaw(relay=True, relay_own_side=True)}
+        "no-hop": CaptureLaw(relay=True, relay_hop=False), "own-side": CaptureLaw(relay=True, relay_own_side=True),
+        "value": CaptureLaw(relay=True, relay_pick="value"),
+        "value-0": CaptureLaw(relay=True, relay_pick="value", relay_pick_gain=0.0)}
 
 
 def _pairs(a: Announcements, rows) -> list[tuple[float | None, float | None]]:
@@ -274,7 +277,9 @@ def test_a_kept_point_taken_meanwhile_is_moved_on_past_what_the_robot_sees() -> 
 KEEPS = {"keep": KEEP, "own-side": CaptureLaw(relay=True, relay_keep=True, relay_own_side=True),
          "own-side-1": CaptureLaw(relay=True, relay_keep=True, relay_own_side=True, own_index=1),
          "no-hop": CaptureLaw(relay=True, relay_keep=True, relay_hop=False),
-         "short": CaptureLaw(relay=True, relay_keep=True, relay_keep_s=0.05)}
+         "short": CaptureLaw(relay=True, relay_keep=True, relay_keep_s=0.05),
+         "value": CaptureLaw(relay=True, relay_keep=True, relay_pick="value"),
+         "value-0": CaptureLaw(relay=True, relay_keep=True, relay_pick="value", relay_pick_gain=0.0)}
 
 
 @settings(derandomize=True, max_examples=80, deadline=None)
@@ -383,3 +388,55 @@ def test_a_kept_point_on_the_other_side_is_not_taken_with_own_side() -> None:
     assert kept is None
     same = KEEP.plan(world, att, RECT, TUGS, announcements=Announcements.none(6), kept=ccw_kept, t_s=3.2)
     assert same.relayed[0]  # without relay_own_side it is kept
+
+
+def test_with_the_value_pick_a_robot_takes_the_more_valuable_of_two_heard_points() -> None:
+    """fleet6's barge (2.2 x 0.8). Robot 1 holds at the top-right corner, robot 2 in the middle of the top
+    edge; robot 0 comes down over robot 2, blocked, and verifies neither free end itself. It hears the point D
+    beyond robot 2 along the top edge (x = -0.654, |rbar| 0.77, 0.75 of arc away) and the one round the corner
+    below robot 1 (1.1, -0.304), |rbar| 1.14, 1.70 away. ``relay_pick = "nearest"`` takes the first,
+    ``"value"`` the second (worth more than 10 % more); both forms agree."""
+    hull = Hull.rectangle(2.2, 0.8)
+    params = FieldParams(ds=1.5, dmin=0.2, nu=5000.0, kappa=2.0, k=0.15, workspace_radius=8.0, robot_radius=0.25)
+    found = {}
+    for pick in ("nearest", "value"):
+        law = CaptureLaw(relay=True, relay_pick=pick)
+        world = np.array([[0.1, 1.55], [1.1 + 0.18, 0.4 + 0.18], [0.05, 0.4 + 0.3]])
+        att = np.array([False, True, True])
+        ann = law.announce(world, att, hull, params)
+        plan = law.plan(world, att, hull, params, announcements=ann)
+        assert plan.relayed[0] and not (plan.verified_right[0] or plan.verified_left[0])
+        found[pick] = float(plan.delta[0])
+        trace: dict = {}
+        capture_velocity_of_one(law, world[0], world[1:], att[1:], hull, params, trace, announcements=_pairs(ann, (1, 2)))
+        assert trace["delta"] == plan.delta[0]
+    s0 = float(plan.s[0])
+    x_near, _, _ = boundary_at(hull, np.array([s0 + found["nearest"]]))
+    x_best, _, _ = boundary_at(hull, np.array([s0 + found["value"]]))
+    assert np.hypot(*x_best[0]) > 1.4 * np.hypot(*x_near[0])
+    assert abs(found["value"]) > abs(found["nearest"])
+
+
+def test_the_agreement_reaches_robots_that_the_value_pick_turns() -> None:
+    """The forms' agreement with ``relay_pick = "value"`` means something only if robots in its worlds are
+    sent elsewhere than the nearest heard point: find such worlds and check the forms on them, and check that
+    kept points are steered by too."""
+    value = LAWS["value-0"]
+    nearest = dataclasses.replace(value, relay_pick="nearest")
+    turned = 0
+    for hull in HULLS.values():
+        for params in PARAMS.values():
+            for seed in range(40):
+                world, att = _world(seed, hull, params, value)
+                heard = value.announce(world, att, hull, params)
+                for i in np.flatnonzero(~att):
+                    order = np.concatenate(([i], np.delete(np.arange(len(world)), i)))
+                    a = value.plan(world[order], att[order], hull, params, announcements=heard.take(order))
+                    b = nearest.plan(world[order], att[order], hull, params, announcements=heard.take(order))
+                    if a.relayed[0] and a.delta[0] != b.delta[0]:
+                        turned += 1
+                        _agree(seed, hull, params, value)
+    assert turned >= 8, turned
+    kept = sum(_agree_kept(seed, RECT, TUGS, 0.3, KEEPS["value-0"], hearing) for seed in range(30)
+               for hearing in ("heard", "nothing"))
+    assert kept >= 10, kept

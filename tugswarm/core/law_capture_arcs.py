@@ -13,8 +13,8 @@ from numpy.typing import NDArray
 
 from tugswarm.core.geometry import Hull
 
-__all__ = ["END_SLACK_M", "KEEP_EPS_S", "HullView", "arc_coordinates", "hull_view", "blocked_half_widths", "boundary_at", "edge_starts",
-           "hop_over_arcs", "sees_blockers"]
+__all__ = ["END_SLACK_M", "KEEP_EPS_S", "VALUE_TIE", "HullView", "arc_coordinates", "hull_view", "blocked_half_widths",
+           "boundary_at", "edge_starts", "hop_over_arcs", "sees_blockers"]
 
 END_SLACK_M = 1e-9
 """The relay (``law_capture_relay.py``): an announced point within this of the end of a blocked arc the
@@ -22,6 +22,9 @@ listener sees counts as free (it is that end, computed by another robot: round-o
 KEEP_EPS_S = 1e-9
 """The relay's kept point (``relay_keep``) expires once it was last heard ``relay_keep_s - KEEP_EPS_S`` or
 more ago, so that the rounding of ``t = step x dt`` does not decide whether it lasts one step more."""
+VALUE_TIE = 1e-9
+"""``|rbar|`` [m] within which two points count as equally valuable (``relay_pick = "value"``): a rectangle's
+mirror points differ by a rounding step."""
 
 
 def edge_starts(hull: Hull) -> NDArray[np.float64]:

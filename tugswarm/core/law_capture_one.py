@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
-from tugswarm.core.law_capture_arcs import END_SLACK_M, KEEP_EPS_S, edge_starts
+from tugswarm.core.law_capture_arcs import END_SLACK_M, KEEP_EPS_S, VALUE_TIE, edge_starts
 
 if TYPE_CHECKING:
     from tugswarm.core.law_capture import CaptureLaw
@@ -304,10 +304,11 @@ def capture_announcement_of_one(law: CaptureLaw, own: Any, neighbours: Any, neig
 
 
 def _relayed(s0: float, perimeter: float, heard: list[tuple[float | None, float | None]],
-             arcs: list[tuple[float, float]], hop: bool, side: float) -> float | None:
+             arcs: list[tuple[float, float]], hop: bool, side: float, value_of: Any = None) -> float | None:
     """``law_capture_relay.relayed_offsets`` for one robot: the nearest announced point free in its view
-    (with ``hop``, a taken one moved on past the arcs it sees, in the direction it was announced)."""
-    best: float | None = None
+    (with ``hop``, a taken one moved on past the arcs it sees, in the direction it was announced); with
+    ``value_of`` (offset -> ``|rbar|``) the nearest of those of highest value (``by_value``)."""
+    free: list[float] = []
     for pair in heard:
         for up, s_ann in zip((True, False), pair):
             if s_ann is None:
@@ -322,8 +323,15 @@ def _relayed(s0: float, perimeter: float, heard: list[tuple[float | None, float 
                 continue
             if side != 0.0 and x != 0.0 and _sign(x) != side:  # in the lane: the own sweep side only
                 continue
-            if best is None or abs(x) < abs(best) or (abs(x) == abs(best) and x > best):
-                best = x
+            free.append(x)
+    if value_of is not None and free:
+        values = [value_of(x) for x in free]
+        top = max(values)
+        free = [x for x, v in zip(free, values) if v >= top - VALUE_TIE]
+    best: float | None = None
+    for x in free:
+        if best is None or abs(x) < abs(best) or (abs(x) == abs(best) and x > best):
+            best = x
     return best
 
 
@@ -425,13 +433,28 @@ def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_
             number = 0 if law.own_index is None else law.own_index
             sweep = -_BIG if law.sweep_by_parity and number % 2 == 1 else _BIG  # counter-clockwise if even
             side = 0.0 if e > law.approach_height * lane or not law.relay_own_side else _sign(sweep)
+            by_value = law.relay_pick == "value"
+
+            def value_of(x: float) -> float:
+                bx, by, _, _ = _boundary_at(g, s0 + x)
+                return math.hypot(bx, by)
+
             relay = _relayed(s0, perimeter, heard, arcs, law.relay_hop, side) if heard else None
+            if by_value and relay is not None:
+                best = _relayed(s0, perimeter, heard, arcs, law.relay_hop, side, value_of)
+                if best is not None and value_of(best) > value_of(relay) * (1.0 + law.relay_pick_gain):
+                    relay = best
             last_heard = t_s
             if (law.relay and law.relay_keep and kept is not None and math.isfinite(kept[0])
                     and t_s - kept[2] < law.relay_keep_s - KEEP_EPS_S):
                 last = _relayed(s0, perimeter, [(kept[0], None) if kept[1] else (None, kept[0])], arcs, True, side)
-                if last is not None and (relay is None or abs(last) < abs(relay) - END_SLACK_M):
-                    relay, last_heard = last, kept[2]  # the point steered by last step, still the nearest
+                if last is not None and relay is not None:  # still the nearest (the most valuable), not heard again
+                    still = (value_of(last) >= value_of(relay) - VALUE_TIE if by_value
+                             else abs(last) < abs(relay) - END_SLACK_M)
+                    if still and not abs(last - relay) <= END_SLACK_M:
+                        relay, last_heard = last, kept[2]
+                elif last is not None:
+                    relay, last_heard = last, kept[2]  # the point steered by last step, nothing heard
             if relay is not None:  # one hop: a neighbour's verified free point (law_capture_relay.py)
                 delta, relayed = relay, True
                 if law.relay_keep:

@@ -38,7 +38,8 @@ from numpy.typing import NDArray
 from tugswarm.core.field_batch import neighbour_pairs
 from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
-from tugswarm.core.law_capture_arcs import END_SLACK_M, KEEP_EPS_S, boundary_at, hop_over_arcs, hull_view, sees_blockers
+from tugswarm.core.law_capture_arcs import (END_SLACK_M, KEEP_EPS_S, VALUE_TIE, boundary_at, hop_over_arcs, hull_view,
+                                            sees_blockers)
 
 if TYPE_CHECKING:
     from tugswarm.core.law_capture import CaptureLaw
@@ -141,11 +142,6 @@ def announce(law: "CaptureLaw", positions: NDArray[np.float64], attached: NDArra
     out.s_ccw[rows] = np.where(ok_ccw, np.mod(sr + x_ccw[rows], perimeter), 0.0)
     out.s_cw[rows] = np.where(ok_cw, np.mod(sr + x_cw[rows], perimeter), 0.0)
     return out
-
-
-VALUE_TIE = 1e-9
-"""``|rbar|`` [m] within which two points count as equally valuable (``relay_pick = "value"``): a rectangle's
-mirror points differ by a rounding step."""
 
 
 def point_values(hull: Hull, s: NDArray[np.float64]) -> NDArray[np.float64]:
