@@ -29,8 +29,10 @@ def test_a_lone_tug_landing_at_a_corner_turns_round_it_to_the_diagonal() -> None
     the tug stops where it enters the vertex's normal cone (|r| 1.26-1.28); with it, near the diagonal
     (1.1, 0.4) + 0.25 (1.1, 0.4)/|.|, |r| = 1.42."""
     start = [[0.6, 1.9]]
-    steered = _land(CaptureLaw(), start)
-    plain = _land(CaptureLaw(corner_steer=False), start)
+    steered = _land(CaptureLaw(funnel=0.5), start)  # the narrow funnel of the law before session 7
+    plain = _land(CaptureLaw(funnel=0.5, corner_steer=False), start)
+    wide = _land(CaptureLaw(), start)  # the default funnel, 2.0: down earlier, 17 degrees short of the diagonal
+    assert wide.attached.all() and np.hypot(*wide.final_positions[0, 0]) > 1.39
     assert steered.attached.all() and plain.attached.all()
     r_steered = np.hypot(*steered.final_positions[0, 0])
     r_plain = np.hypot(*plain.final_positions[0, 0])

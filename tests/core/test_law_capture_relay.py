@@ -30,7 +30,7 @@ from tugswarm.core.swarm import SwarmParams, random_starts, simulate
 TOL = 1e-9
 RECT = Hull.rectangle(3.0, 1.5)  # fleet10's barge
 TUGS = FieldParams(ds=1.5, dmin=0.2, nu=5000.0, kappa=2.0, k=0.15, workspace_radius=8.0, robot_radius=0.25)
-LAW = CaptureLaw(relay=True)
+LAW = CaptureLaw(relay=True, relay_keep=False, relay_pick="nearest", funnel=0.5)  # the relay as session 5 made it
 LAWS = {"relay": LAW, "limited": CaptureLaw(relay=True, speed_limit_mps=0.3),
         "wide": CaptureLaw(relay=True, lane_factor=1.6, verify_slack=0.5),
         "no-parity": CaptureLaw(relay=True, sweep_by_parity=False, approach_height=np.inf),
@@ -70,16 +70,16 @@ def test_a_free_robot_takes_a_point_it_cannot_verify_that_a_neighbour_announces(
     np.testing.assert_allclose(one, LAW.velocities(world, att, RECT, TUGS, announcements=heard)[0], rtol=0.0, atol=TOL)
     # relay_own_side: in the lane only points in the robot's own sweep direction; a robot numbered 1 sweeps
     # clockwise, so it takes the clockwise end (2.22 away) instead of the nearer counter-clockwise one
-    for law, expect in ((CaptureLaw(relay=True, own_index=1), nearest),
-                        (CaptureLaw(relay=True, relay_own_side=True, own_index=1), heard.s_cw[1] - 6.02),
-                        (CaptureLaw(relay=True, relay_own_side=True), nearest)):
+    for law, expect in ((dataclasses.replace(LAW, own_index=1), nearest),
+                        (dataclasses.replace(LAW, relay_own_side=True, own_index=1), heard.s_cw[1] - 6.02),
+                        (dataclasses.replace(LAW, relay_own_side=True), nearest)):
         side = law.plan(world, att, RECT, TUGS, announcements=heard)
         assert side.relayed[0] and abs(side.delta[0] - expect) < TOL
         tr: dict = {}
         capture_velocity_of_one(law, world[0], world[1:], att[1:], RECT, TUGS, tr, announcements=_pairs(heard, range(1, 6)))
         assert abs(tr["delta"] - expect) < TOL
-    # without the relay (the default) the announcements are not heard
-    assert not CaptureLaw().relay
+    # without the relay (on by default since session 7) the announcements are not heard
+    assert CaptureLaw().relay
     off = CaptureLaw(relay=False)
     assert off.announce(world, att, RECT, TUGS) is None and off.announcement_of_one(world[1], world[2:], att[2:], RECT, TUGS) == (None, None)
     np.testing.assert_array_equal(off.velocities(world, att, RECT, TUGS, announcements=heard), off.velocities(world, att, RECT, TUGS))
@@ -216,13 +216,13 @@ def test_the_simulation_hears_announcements_one_state_period_late() -> None:
     # announcements never heard (delay beyond the horizon): the law without its relay, exactly
     far = SwarmParams(dt_s=0.05, horizon_s=6.0, capture_tolerance_m=0.05, speed_limit_mps=0.3, announce_delay_s=1e6)
     a = simulate(starts, RECT, TUGS, LAW, far)
-    b = simulate(starts, RECT, TUGS, CaptureLaw(relay=False), far)
+    b = simulate(starts, RECT, TUGS, dataclasses.replace(LAW, relay=False), far)
     np.testing.assert_array_equal(a.final_positions, b.final_positions)
 
 
 # ---- relay_keep: the relayed point a robot steers by is kept between steps (docs/capture.md §5.4)
 
-KEEP = CaptureLaw(relay=True, relay_keep=True)
+KEEP = dataclasses.replace(LAW, relay_keep=True, relay_keep_s=1.0)  # the kept point as session 6 made it
 
 
 def _kept_pair(k: KeptPoints | None, row: int = 0) -> tuple[float, bool, float] | None:
@@ -334,8 +334,8 @@ def test_the_ship_trial_that_never_grasped_with_the_relay_grasps_with_the_kept_p
     cfg = load_config("configs/scenarios/ship.toml")
     starts = start_positions(cfg, 1000, 1)[[189]]
     sim = dataclasses.replace(swarm_params(cfg), horizon_s=40.0)
-    law = cfg.controller.build_law("capture")
-    alone = simulate(starts, cfg.hull, cfg.field, dataclasses.replace(law, relay=True), sim)
+    law = dataclasses.replace(cfg.controller.build_law("capture"), relay_pick="nearest", funnel=0.5, relay_keep_s=1.0)
+    alone = simulate(starts, cfg.hull, cfg.field, dataclasses.replace(law, relay=True, relay_keep=False), sim)
     kept = simulate(starts, cfg.hull, cfg.field, dataclasses.replace(law, relay=True, relay_keep=True), sim)
     assert alone.attached.sum() == 19 and not np.isfinite(alone.time_to_grasp_s[0])
     assert kept.attached.all() and kept.time_to_grasp_s[0] < 20.0

@@ -42,9 +42,11 @@ This law keeps the paper's three goals in the paper's order but gives each its o
    turns round it to the contact farthest from the origin (:attr:`CaptureLaw.corner_steer`).
 
 **Relay** (:attr:`CaptureLaw.relay`, ``law_capture_relay.py``): attached robots announce the nearest free
-landing points beside them that they verify; a blocked robot that verifies no free end of its own takes the
-nearest announced point of a neighbour in range that its own view does not show taken, instead of searching
-blind. Announcements are heard late (a past step's in the study, a neighbour's last tug state in the daemon).
+landing points beside them that they verify; a blocked robot that verifies no free end of its own takes an
+announced point of a neighbour in range that its own view does not show taken, instead of searching blind:
+the one of highest ``|rbar|`` when it beats the nearest one by 10 % (:attr:`CaptureLaw.relay_pick`), and keeps
+it from step to step (:attr:`CaptureLaw.relay_keep`). Announcements are heard late (a past step's in the
+study, a neighbour's last tug state in the daemon). All on by default since session 7.
 
 Decentralised: robot ``i`` uses its own position and the positions (and attached flags, when known;
 without them attached robots still block, by their clearance) of the robots within ``neighbour_range``,
@@ -127,8 +129,10 @@ class CaptureLaw:
     """Lane clearance above the hull, in units of ``dmin + 2 rho`` (>= 1: above the attached robots)."""
     claim_fraction: float = 0.5
     """Below this fraction of the lane height a free robot is committed to its landing point and blocks it."""
-    funnel: float = 0.5
-    """Width of the landing funnel in lane heights (the descent starts this far from the landing point)."""
+    funnel: float = 2.0
+    """Width of the landing funnel in lane heights (the descent starts this far from the landing point).
+    2.0 since session 7 (0.5 before): the robot comes down diagonally instead of along the lane and then down
+    (docs/capture.md §5.4-5.5)."""
     approach_height: float = 1.5
     """Blocked and nothing verified: above this clearance (in lane heights) aim at the nearer end seen,
     below it circulate (:attr:`sweep_by_parity`); ``inf``: always circulate."""
@@ -158,15 +162,14 @@ class CaptureLaw:
     """The robot number of row 0 (its sweep parity): a daemon's own tug, evaluated as row 0 of its batch,
     passes its index in the fleet config (:meth:`for_robot`). None: row 0 is robot 0 of its group, like every
     other row numbered by its place in its group (the study's trials)."""
-    relay: bool = False
+    relay: bool = True
     """One-hop relay (``law_capture_relay.py``, docs/capture.md §2 L): attached robots announce the nearest
     free landing points beside them that they verify, and a blocked robot that verifies no free end of its
-    own takes the nearest announced point not blocked in its view instead of searching blind. The
-    announcements come from a past step (:meth:`announce`; the daemon: the neighbours' tug states). Off by
-    default: 1000 trials per scenario (docs/capture-study.md) cut the median time to grasp everywhere
-    (crowded 2.82 -> 2.08 x the bound, fleet10 2.63 -> 2.14, fleet50 3.12 -> 2.82) but 2 of 1000 ship
-    trials never grasped (a robot alternating between announcers, :attr:`relay_own_side`). False: no
-    announcements are made or heard (the law of 970821e)."""
+    own takes an announced point not blocked in its view (:attr:`relay_pick`) instead of searching blind.
+    The announcements come from a past step (:meth:`announce`; the daemon: the neighbours' tug states). On
+    by default since session 7, with :attr:`relay_keep` and :attr:`relay_pick` ``"value"`` (1000 trials per
+    scenario, docs/capture-study.md; alone it lost 2 of 1000 ship trials to a robot alternating between
+    announcers). False: no announcements are made or heard (the law of 970821e, with the session 7 fixes)."""
     relay_hop: bool = True
     """An announced point that the listener's own view shows taken (the announcement is a state period old):
     True: hop from it, in the direction it was announced, over the blocked arcs the listener sees to the
@@ -177,15 +180,17 @@ class CaptureLaw:
     lane, either way). It ends the alternation that left 2 of 1000 ship trials ungrasped (a robot heard a
     point on one side, then an announcer on the other at the edge of its range, every other step) but
     gives back most of the relay's gain (60 trials: crowded 2.06 -> 2.73, fleet10 2.10 -> 2.52)."""
-    relay_keep: bool = False
+    relay_keep: bool = True
     """With the relay, a robot keeps the relayed point it steers by (``kept``, fed back every step: the
     study's ``simulate``, the daemon's ``TugCore``) and takes it again, moved on past the blocked arcs it
-    sees if it has been taken, while it is nearer than every point heard now and was last heard less than
-    :attr:`relay_keep_s` ago. Without it a robot at the edge of an announcer's range can turn between two
+    sees if it has been taken, while it is nearer than every point heard now (with :attr:`relay_pick`
+    ``"value"``: worth at least as much) and was last heard less than :attr:`relay_keep_s` ago. Without it a robot at the edge of an announcer's range can turn between two
     announced points every other step and never land (2 of 1000 ship trials, docs/capture.md §5.2)."""
-    relay_keep_s: float = 1.0
-    """How long [s] a kept point that is no longer heard is still steered by (:attr:`relay_keep`)."""
-    relay_pick: str = "nearest"
+    relay_keep_s: float = 1.25
+    """How long [s] a kept point that is no longer heard is still steered by (:attr:`relay_keep`). 1.25 since
+    session 7 (1.0 before): with the value pick, 3 of 1000 ship trials left a robot circling in the bow's
+    vertex cone, where a point heard at one end of the cone expired before the robot crossed it."""
+    relay_pick: str = "value"
     """Which heard point a robot with no verified end of its own takes (:attr:`relay`): ``"nearest"``, or
     ``"value"``: the one of highest ``|rbar|`` (of equal ones the nearest) when that beats the nearest one's
     by more than :attr:`relay_pick_gain`, else the nearest; with :attr:`relay_keep` a kept point then stays
