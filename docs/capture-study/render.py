@@ -16,9 +16,13 @@ from pathlib import Path
 from tugswarm.config import load_config
 from tugswarm.study import _table
 
-LABELS = {"capture-relay": "capture+relay", "capture-relay-own-side": "capture+relay+own-side",
-          "capture-relay-keep": "capture+relay+keep", "capture-relay-keep-funnel2": "capture+relay+keep+funnel2"}
-"""Row files of the capture law run with options (file tag -> the name shown)."""
+LABELS = {"capture-norelay": "capture, relay off (50ff1f1)",
+          "capture-relay": "relay (875ee4e)", "capture-relay-own-side": "relay+own-side (a86035c)",
+          "capture-relay-keep": "relay+keep (b5900cb)", "capture-relay-keep-funnel2": "relay+keep+funnel2 (b5900cb)",
+          "capture-pick-keep1": "capture, keep 1.0 s (5f30eff)", "capture-pick-keep2": "capture, keep 2.0 s (184b99a)"}
+"""Row files of the capture law run with options (file tag -> the name shown). ``capture`` is the default law
+(session 7: relay, kept point 1.25 s, value pick, funnel 2.0); the relay rows before session 7 are the relay
+of their commits (nearest pick, funnel 0.5 unless named, kept point 1.0 s), see each row's meta."""
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
