@@ -72,6 +72,10 @@ def run_session(workdir: Path, transcript: Path) -> dict[str, object]:
         child.sendline("arm throttle")
         child.expect("Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED")
         child.expect("Throttle armed")
+        # the watcher's socket has queued every message since it connected, the first ones sent before the
+        # navigation was up (lat = lon = 0, as ArduPilot sends them): drain it, then take a fresh position
+        while watcher.recv_match(blocking=False) is not None:
+            pass
         start = _enu(watcher.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=5))
         for _ in range(7):  # tug1 faces south: 0.2 m/s ahead in BODY_NED (mask 4039), resent every second
             child.sendline("velocity 0.2 0 0")

@@ -184,8 +184,9 @@ class CaptureLaw:
     """With the relay, a robot keeps the relayed point it steers by (``kept``, fed back every step: the
     study's ``simulate``, the daemon's ``TugCore``) and takes it again, moved on past the blocked arcs it
     sees if it has been taken, while it is nearer than every point heard now (with :attr:`relay_pick`
-    ``"value"``: worth at least as much) and was last heard less than :attr:`relay_keep_s` ago. Without it a robot at the edge of an announcer's range can turn between two
-    announced points every other step and never land (2 of 1000 ship trials, docs/capture.md §5.2)."""
+    ``"value"``: worth at least as much) and was last heard less than :attr:`relay_keep_s` ago. Without it a
+    robot at the edge of an announcer's range can turn between two announced points every other step and
+    never land (2 of 1000 ship trials, docs/capture.md §5.2)."""
     relay_keep_s: float = 1.25
     """How long [s] a kept point that is no longer heard is still steered by (:attr:`relay_keep`). 1.25 since
     session 7 (1.0 before): with the value pick, 3 of 1000 ship trials left a robot circling in the bow's
@@ -462,10 +463,10 @@ class CaptureLaw:
         when its ``|rbar|`` is higher by more than :attr:`vertex_gain`; of equal ones (a rectangle's four) the
         nearest. A verified point stays verified on the way, so the choice does not chatter. (Until session 7
         only the first vertex of highest ``|rbar|`` in the hull's order was checked: on a rectangle often the
-        farther of two equal ones, unverifiable, while the nearer was free and verified.) (Taken on what the robot merely saw, a blocker just out of
-        range of the vertex came into range after one step, the robot turned back to the other end of the
-        stretch, lost the blocker from range and turned again: a 2-step cycle that left one ship trial of
-        1000 with a robot free for the whole 120 s.)
+        farther of two equal ones, unverifiable, while the nearer was free and verified.) (Taken on what the
+        robot merely saw, a blocker just out of range of the vertex came into range after one step, the robot
+        turned back to the other end of the stretch, lost the blocker from range and turned again: a 2-step
+        cycle that left one ship trial of 1000 with a robot free for the whole 120 s.)
         """
         n, perimeter = len(s), hull.perimeter
         beyond_r, beyond_l = np.full(n, np.inf), np.full(n, -np.inf)
