@@ -327,12 +327,8 @@ class CaptureLaw:
             by_value = self.relay_pick == "value"
             value_at = (lambda x: point_values(hull, s + np.nan_to_num(x))) if by_value else None  # noqa: E731
             if announcements is not None:
-                heard = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop, side)
-                if by_value:
-                    best = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop, side,
-                                           by_value=True, hull=hull)
-                    worth = ~np.isnan(best) & (value_at(best) > value_at(heard) * (1.0 + self.relay_pick_gain))
-                    heard = np.where(worth, best, heard)
+                heard = relayed_offsets(s, perimeter, me, ot, announcements, bm, lo, hi, self.relay_hop, side,
+                                        self.relay_pick_gain if by_value else None, hull)
             if self.relay_keep and kept is not None:  # the point steered by last step, if still the nearest
                 last = kept_offsets(s, perimeter, kept, t_s, self.relay_keep_s, bm, lo, hi, side)
                 if by_value:  # still worth as much as what is heard (ties to the kept one: no turning between two)

@@ -304,10 +304,12 @@ def capture_announcement_of_one(law: CaptureLaw, own: Any, neighbours: Any, neig
 
 
 def _relayed(s0: float, perimeter: float, heard: list[tuple[float | None, float | None]],
-             arcs: list[tuple[float, float]], hop: bool, side: float, value_of: Any = None) -> float | None:
+             arcs: list[tuple[float, float]], hop: bool, side: float, value_of: Any = None,
+             pick_gain: float = 0.0) -> float | None:
     """``law_capture_relay.relayed_offsets`` for one robot: the nearest announced point free in its view
     (with ``hop``, a taken one moved on past the arcs it sees, in the direction it was announced); with
-    ``value_of`` (offset -> ``|rbar|``) the nearest of those of highest value (``by_value``)."""
+    ``value_of`` (offset -> ``|rbar|``) the most valuable one instead where it beats the nearest one's value
+    by more than ``pick_gain`` (``relayed_offsets``' ``pick_gain``)."""
     free: list[float] = []
     for pair in heard:
         for up, s_ann in zip((True, False), pair):
@@ -324,12 +326,19 @@ def _relayed(s0: float, perimeter: float, heard: list[tuple[float | None, float 
             if side != 0.0 and x != 0.0 and _sign(x) != side:  # in the lane: the own sweep side only
                 continue
             free.append(x)
-    if value_of is not None and free:
-        values = [value_of(x) for x in free]
-        top = max(values)
-        free = [x for x, v in zip(free, values) if v >= top - VALUE_TIE]
+    nearest = _nearest(free)
+    if value_of is None or nearest is None:
+        return nearest
+    values = [value_of(x) for x in free]
+    top = max(values)
+    valuable = _nearest([x for x, v in zip(free, values) if v >= top - VALUE_TIE])
+    return valuable if valuable is not None and value_of(valuable) > value_of(nearest) * (1.0 + pick_gain) else nearest
+
+
+def _nearest(offsets: list[float]) -> float | None:
+    """The offset nearest to 0 (of two at the same distance either way, the counter-clockwise one)."""
     best: float | None = None
-    for x in free:
+    for x in offsets:
         if best is None or abs(x) < abs(best) or (abs(x) == abs(best) and x > best):
             best = x
     return best
@@ -439,11 +448,8 @@ def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_
                 bx, by, _, _ = _boundary_at(g, s0 + x)
                 return math.hypot(bx, by)
 
-            relay = _relayed(s0, perimeter, heard, arcs, law.relay_hop, side) if heard else None
-            if by_value and relay is not None:
-                best = _relayed(s0, perimeter, heard, arcs, law.relay_hop, side, value_of)
-                if best is not None and value_of(best) > value_of(relay) * (1.0 + law.relay_pick_gain):
-                    relay = best
+            relay = (_relayed(s0, perimeter, heard, arcs, law.relay_hop, side, value_of if by_value else None,
+                              law.relay_pick_gain) if heard else None)
             last_heard = t_s
             if (law.relay and law.relay_keep and kept is not None and math.isfinite(kept[0])
                     and t_s - kept[2] < law.relay_keep_s - KEEP_EPS_S):

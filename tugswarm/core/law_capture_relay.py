@@ -153,7 +153,7 @@ def point_values(hull: Hull, s: NDArray[np.float64]) -> NDArray[np.float64]:
 def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int64], ot: NDArray[np.int64],
                     heard: Announcements, bm: NDArray[np.int64], lo: NDArray[np.float64],
                     hi: NDArray[np.float64], hop: bool = True,
-                    side: NDArray[np.float64] | None = None, by_value: bool = False,
+                    side: NDArray[np.float64] | None = None, pick_gain: float | None = None,
                     hull: Hull | None = None) -> NDArray[np.float64]:
     """(M,) per robot the arc offset of the nearest announced point it may take; NaN where there is none.
 
@@ -170,8 +170,9 @@ def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int
     state period later, if it verifies it); without, the point is dropped. ``side`` (M,): +1 / -1 keeps
     only the points counter-clockwise / clockwise of the listener (its sweep direction), 0 either (None:
     0 for all). The nearest of the rest wins; of two at the same distance either way, the
-    counter-clockwise one. ``by_value`` (with the ``hull``): of the rest, those of highest ``|rbar|``
-    (within :data:`VALUE_TIE`) first, then the nearest of them as above.
+    counter-clockwise one. With ``pick_gain`` (and the ``hull``: ``relay_pick = "value"``) the most valuable
+    of the rest (highest ``|rbar|`` within :data:`VALUE_TIE`, the nearest of those as above) wins instead
+    where its ``|rbar|`` beats the nearest one's by more than that fraction.
     """
     n = len(s)
     cand_i, cand_x, cand_up = [], [], []
@@ -181,9 +182,8 @@ def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int
         cand_x.append(np.mod(s_ann[ot[m]] - s[me[m]] + 0.5 * perimeter, perimeter) - 0.5 * perimeter)
         cand_up.append(np.full(len(cand_i[-1]), up))
     ci, cx, cup = np.concatenate(cand_i), np.concatenate(cand_x), np.concatenate(cand_up)
-    best = np.full(n, np.nan)
     if len(ci) == 0:
-        return best
+        return np.full(n, np.nan)
     if len(bm):  # the listener's blocked arcs round each candidate: pairs (candidate rep, arc)
         order = np.argsort(bm, kind="stable")
         first = np.searchsorted(bm[order], ci, side="left")
@@ -205,12 +205,23 @@ def relayed_offsets(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int
     if side is not None:  # only points on the listener's own side (0: either, and a point right here)
         keep = (side[ci] == 0.0) | (np.sign(cx) == side[ci]) | (cx == 0.0)
         ci, cx = ci[keep], cx[keep]
-    if by_value and hull is not None and len(ci):
-        value = point_values(hull, s[ci] + cx)
-        top = np.full(n, -np.inf)
-        np.maximum.at(top, ci, value)
-        keep = value >= top[ci] - VALUE_TIE
-        ci, cx = ci[keep], cx[keep]
+    nearest = _nearest(n, ci, cx)
+    if pick_gain is None or hull is None or len(ci) == 0:
+        return nearest
+    value = point_values(hull, s[ci] + cx)
+    top = np.full(n, -np.inf)
+    np.maximum.at(top, ci, value)
+    keep = value >= top[ci] - VALUE_TIE
+    valuable = _nearest(n, ci[keep], cx[keep])
+    worth = ~np.isnan(valuable) & (point_values(hull, s + np.nan_to_num(valuable))
+                                   > point_values(hull, s + np.nan_to_num(nearest)) * (1.0 + pick_gain))
+    return np.where(worth, valuable, nearest)
+
+
+def _nearest(n: int, ci: NDArray[np.int64], cx: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(n,) per robot the candidate offset ``cx`` of robot ``ci`` nearest to it (of two at the same distance
+    either way, the counter-clockwise one); NaN where it has none."""
+    best = np.full(n, np.nan)
     dist = np.full(n, np.inf)
     np.minimum.at(dist, ci, np.abs(cx))
     nearest = np.abs(cx) == dist[ci]
