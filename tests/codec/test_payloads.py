@@ -36,6 +36,7 @@ SAMPLES = [
     _state(),
     _state(phase=Phase.ATTACHED, attached=True, relay_ccw_m=3.25, relay_cw_m=0.0),  # v2: with the relay
     _state(phase=Phase.ATTACHED, attached=True, relay_cw_m=17.5),
+    _state(phase=Phase.ATTACHED, attached=True, relay_ccw_m=3.25, hint_cw_m=30.5),  # v3: with a gap hint
     TugStatus(tug_id="tug-02", seq=1, t=3.0, phase=Phase.HOLD, health=Health.BARGE_STALE | Health.LINK_LOST,
               reason="barge pose stale (2.1 s) — holding", dropped=3, rejected=2, stale=1, version="0.1.0"),
     BargePose(seq=9, t=1.5, x_m=10.0, y_m=-2.0, yaw_rad=0.5, vx_mps=0.125, vy_mps=0.0, yaw_rate_radps=0.0078125,
@@ -55,15 +56,16 @@ def test_round_trip(msg) -> None:
     kind = p.kind_of(msg)
     data = p.encode(msg)
     relay = isinstance(msg, TugState) and (msg.relay_ccw_m, msg.relay_cw_m) != (None, None)
-    assert data[0] == (p.TUG_STATE_VERSION if relay else p.SCHEMA_VERSION)
+    hint = isinstance(msg, TugState) and (msg.hint_ccw_m, msg.hint_cw_m) != (None, None)
+    assert data[0] == (3 if hint else 2 if relay else p.SCHEMA_VERSION)
     assert p.decode(kind, data) == msg
     assert p.decode(kind, bytearray(data)) == msg and p.decode(kind, memoryview(data)) == msg
 
 
 def test_documented_sizes() -> None:
-    sizes = {p.kind_of(m): len(p.encode(m)) for m in SAMPLES[3:] + SAMPLES[:1] if not isinstance(m, (TugStatus, SitlTruth))}
+    sizes = {p.kind_of(m): len(p.encode(m)) for m in SAMPLES[4:] + SAMPLES[:1] if not isinstance(m, (TugStatus, SitlTruth))}
     assert sizes == {"tug-state": 71, "barge-pose": 61, "fleet-cmd": 46, "sim-clock": 21}  # tug-state v1
-    assert len(p.encode(SAMPLES[1])) == len(p.encode(SAMPLES[2])) == 87
+    assert len(p.encode(SAMPLES[1])) == len(p.encode(SAMPLES[2])) == len(p.encode(SAMPLES[3])) == 87
     assert len(p.encode(SAMPLES[-1])) == 51 + 2 * 45
 
 
@@ -91,8 +93,25 @@ def test_tug_state_v2_layout_is_the_documented_one_and_v1_is_still_read() -> Non
     assert p.encode(old) == _V1_STATE
 
 
+def test_tug_state_v3_carries_gap_hints_in_the_v2_layout_and_v2_is_still_written_without_them() -> None:
+    m = _state(phase=Phase.ATTACHED, attached=True, relay_ccw_m=3.25, hint_cw_m=30.5)
+    expected = bytes([3]) + _V1_STATE[1:-1] + bytes([0x01 | 0x02 | 0x10]) + struct.pack("<2d", 3.25, 30.5)
+    assert p.encode(m) == expected and p.decode("tug-state", expected) == m
+    hints = p.decode("tug-state", bytes([3]) + _V1_STATE[1:-1] + bytes([0x01 | 0x08 | 0x10]) + struct.pack("<2d", 1.0, 2.0))
+    assert (hints.relay_ccw_m, hints.relay_cw_m, hints.hint_ccw_m, hints.hint_cw_m) == (None, None, 1.0, 2.0)
+    v2 = _state(phase=Phase.ATTACHED, attached=True, relay_ccw_m=3.25)
+    assert p.encode(v2)[0] == 2  # nothing hinted: the v2 bytes, as before
+    both = bytes([3]) + _V1_STATE[1:-1] + bytes([0x01 | 0x02 | 0x08]) + struct.pack("<2d", 1.0, 0.0)
+    assert _reason("tug-state", both) == "enum"  # a point and a hint on one side
+    assert _reason("tug-state", bytes([2]) + both[1:]) == "enum"  # v2 has no hint bits
+    with pytest.raises(ValueError, match="hint_ccw_m"):
+        _state(relay_ccw_m=1.0, hint_ccw_m=2.0)
+    with pytest.raises(ValueError, match="hint_cw_m"):
+        _state(hint_cw_m=-1.0)
+
+
 def test_encodings_are_named_per_kind() -> None:
-    assert p.encoding_name("tug-state") == "application/x-tugswarm-tug-state;v2"
+    assert p.encoding_name("tug-state") == "application/x-tugswarm-tug-state;v3"
     assert p.encoding_name("barge-pose") == "application/x-tugswarm-barge-pose;v1"
     with pytest.raises(ValueError, match="kind"):
         p.encoding_name("nope")
@@ -114,7 +133,7 @@ def test_wrong_version_truncation_and_trailing_bytes(msg) -> None:
     assert _reason(kind, bytes([p.KIND_VERSIONS[kind] + 1]) + data[1:]) == "version"
     assert _reason(kind, bytes([0]) + data[1:]) == "version"
     if kind == "tug-state":  # the other known version's layout has another length
-        assert _reason(kind, bytes([3 - data[0]]) + data[1:]) == "length"
+        assert _reason(kind, bytes([1 if data[0] > 1 else 2]) + data[1:]) == "length"
     assert _reason(kind, b"") == "length"
     for n in range(1, len(data)):
         assert _reason(kind, data[:n]) in ("length", "id")  # a cut string length can look like an id
@@ -140,7 +159,8 @@ def test_nan_and_inf_in_the_relay_fields(offset: int) -> None:
 
 def test_relay_flags_and_values_must_agree() -> None:
     one = bytearray(p.encode(_state(relay_ccw_m=1.0)))
-    assert _reason("tug-state", bytes(one[:70]) + bytes([0x08]) + bytes(one[71:])) == "enum"  # unknown bit
+    assert _reason("tug-state", bytes(one[:70]) + bytes([0x08]) + bytes(one[71:])) == "enum"  # a v3 bit in v2
+    assert _reason("tug-state", bytes([3]) + bytes(one[1:70]) + bytes([0x20]) + bytes(one[71:])) == "enum"  # unknown
     one[79:87] = struct.pack("<d", 0.5)  # a value where the cw flag is clear
     assert _reason("tug-state", bytes(one)) == "range"
     neg = bytearray(p.encode(_state(relay_cw_m=1.0)))
@@ -167,10 +187,10 @@ def test_bad_enums_ids_and_ranges() -> None:
     not_psd = bytearray(p.encode(_state()))
     not_psd[57:61] = struct.pack("<f", 1.0)  # |cov_xy| > sqrt(xx * yy)
     assert _reason("tug-state", bytes(not_psd)) == "range"
-    cmd = bytearray(p.encode(SAMPLES[5]))
+    cmd = bytearray(p.encode(SAMPLES[6]))
     cmd[1] = 9
     assert _reason("fleet-cmd", bytes(cmd)) == "enum"
-    status = bytearray(p.encode(SAMPLES[3]))
+    status = bytearray(p.encode(SAMPLES[4]))
     status[30:32] = struct.pack("<H", 0x8000)
     assert _reason("tug-status", bytes(status)) == "enum"
     clock = p.encode(SimClock(seq=1, sim_time_s=1.0, speed_factor=1.0))
@@ -218,8 +238,10 @@ def _tug_states(draw) -> TugState:
     return TugState(tug_id=draw(_ids), seq=draw(st.integers(0, 2**32 - 1)), t=draw(_f64), x_m=draw(_f64),
                     y_m=draw(_f64), vx_mps=draw(_f32(-50, 50)), vy_mps=draw(_f32(-50, 50)), cov_xx_m2=xx,
                     cov_xy_m2=xy, cov_yy_m2=yy, yaw_rad=draw(_f32(-10, 10)), phase=draw(st.sampled_from(Phase)),
-                    attached=draw(st.booleans()), relay_ccw_m=draw(st.none() | st.floats(0, 1e3)),
-                    relay_cw_m=draw(st.none() | st.floats(0, 1e3)))
+                    attached=draw(st.booleans()), relay_ccw_m=(ccw := draw(st.none() | st.floats(0, 1e3))),
+                    relay_cw_m=(cw := draw(st.none() | st.floats(0, 1e3))),
+                    hint_ccw_m=draw(st.none() | st.floats(0, 1e3)) if ccw is None else None,
+                    hint_cw_m=draw(st.none() | st.floats(0, 1e3)) if cw is None else None)
 
 
 @settings(derandomize=True, max_examples=200, deadline=None)

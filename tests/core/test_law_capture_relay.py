@@ -12,6 +12,7 @@ announcements.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from hypothesis import given, settings
@@ -30,18 +31,23 @@ from tugswarm.core.swarm import SwarmParams, random_starts, simulate
 TOL = 1e-9
 RECT = Hull.rectangle(3.0, 1.5)  # fleet10's barge
 TUGS = FieldParams(ds=1.5, dmin=0.2, nu=5000.0, kappa=2.0, k=0.15, workspace_radius=8.0, robot_radius=0.25)
-LAW = CaptureLaw(relay=True, relay_keep=False, relay_pick="nearest", funnel=0.5)  # the relay as session 5 made it
+LAW = CaptureLaw(relay=True, relay_keep=False, relay_pick="nearest", funnel=0.5, sweep_memory=False,
+                 gap_hints=False)  # the relay as session 5 made it
 LAWS = {"relay": LAW, "limited": CaptureLaw(relay=True, speed_limit_mps=0.3),
         "wide": CaptureLaw(relay=True, lane_factor=1.6, verify_slack=0.5),
         "no-parity": CaptureLaw(relay=True, sweep_by_parity=False, approach_height=np.inf),
         "no-hop": CaptureLaw(relay=True, relay_hop=False), "own-side": CaptureLaw(relay=True, relay_own_side=True),
         "value": CaptureLaw(relay=True, relay_pick="value"),
-        "value-0": CaptureLaw(relay=True, relay_pick="value", relay_pick_gain=0.0)}
+        "value-0": CaptureLaw(relay=True, relay_pick="value", relay_pick_gain=0.0), "default": CaptureLaw(),
+        "hints-no-parity": CaptureLaw(sweep_by_parity=False)}
 
 
-def _pairs(a: Announcements, rows) -> list[tuple[float | None, float | None]]:
-    """The one-robot form's input: per row ``(ccw, cw)``, None where nothing is announced."""
-    return [(float(a.s_ccw[j]) if a.ok_ccw[j] else None, float(a.s_cw[j]) if a.ok_cw[j] else None) for j in rows]
+def _pairs(a: Announcements, rows) -> list[tuple[float | None, ...]]:
+    """The one-robot form's input: per row ``(ccw, cw, hint_ccw, hint_cw)``, None where nothing is announced."""
+    def at(s: np.ndarray, ok: np.ndarray, j: int) -> float | None:
+        return float(s[j]) if ok[j] else None
+    return [(at(a.s_ccw, a.ok_ccw, j), at(a.s_cw, a.ok_cw, j), at(a.hint_ccw, a.hint_ok_ccw, j),
+             at(a.hint_cw, a.hint_ok_cw, j)) for j in rows]
 
 
 def _chain(s_own: float, chain: list[float], law: CaptureLaw = LAW) -> tuple[np.ndarray, np.ndarray]:
@@ -81,7 +87,7 @@ def test_a_free_robot_takes_a_point_it_cannot_verify_that_a_neighbour_announces(
     # without the relay (on by default since session 7) the announcements are not heard
     assert CaptureLaw().relay
     off = CaptureLaw(relay=False)
-    assert off.announce(world, att, RECT, TUGS) is None and off.announcement_of_one(world[1], world[2:], att[2:], RECT, TUGS) == (None, None)
+    assert off.announce(world, att, RECT, TUGS) is None and off.announcement_of_one(world[1], world[2:], att[2:], RECT, TUGS) == (None,) * 4
     np.testing.assert_array_equal(off.velocities(world, att, RECT, TUGS, announcements=heard), off.velocities(world, att, RECT, TUGS))
     assert off.plan(world, att, RECT, TUGS, announcements=heard).delta[0] == 1e300
 
@@ -93,7 +99,8 @@ def test_an_announced_point_blocked_in_the_own_view_is_not_taken_as_it_is() -> N
     world, att = _chain(6.02, [4.6, 5.31, 6.02, 6.73])
     made = LAW.announce(world, att, RECT, TUGS)
     assert made.ok_ccw[4] and abs(made.s_ccw[4] - 7.434) < TOL
-    only = Announcements(np.append(made.s_ccw, 0.0), np.zeros(6), np.array([False] * 4 + [True, False]), np.zeros(6, dtype=bool))
+    only = Announcements.verified(np.append(made.s_ccw, 0.0), np.zeros(6), np.array([False] * 4 + [True, False]),
+                                  np.zeros(6, dtype=bool))
     late = np.array([-1.5 - 0.27, 0.75 + 0.27])  # in the corner's cone, clearance 0.13 < claim height 0.44
     now, att_now = np.vstack([world, late]), np.append(att, False)
     # before the late robot came, the announcement was taken as it is
@@ -135,16 +142,24 @@ def _world(seed: int, hull: Hull, params: FieldParams, law: CaptureLaw) -> tuple
 
 
 def _check_announcements(law: CaptureLaw, world: np.ndarray, att: np.ndarray, hull: Hull, params: FieldParams) -> Announcements:
-    made = law.announce(world, att, hull, params)
+    """Two rounds of announcements, the second hearing the first (its gap hints), both forms compared."""
     per = hull.perimeter
-    for k in np.flatnonzero(att):
-        others = np.delete(np.arange(len(world)), k)
-        one = capture_announcement_of_one(law, world[k], world[others], att[others], hull, params)
-        for side, (s_b, ok_b) in enumerate(((made.s_ccw[k], made.ok_ccw[k]), (made.s_cw[k], made.ok_cw[k]))):
-            assert (one[side] is not None) == bool(ok_b), f"robot {k} side {side}: one-robot {one[side]}, batch {ok_b}"
-            if ok_b:
-                assert 0.0 <= s_b < per and abs((one[side] - s_b + 0.5 * per) % per - 0.5 * per) < TOL
-    assert not (made.ok_ccw[~att].any() or made.ok_cw[~att].any())  # free robots announce nothing
+    first = None
+    for _ in range(2):
+        made = law.announce(world, att, hull, params, heard=first)
+        for k in np.flatnonzero(att):
+            others = np.delete(np.arange(len(world)), k)
+            one = capture_announcement_of_one(law, world[k], world[others], att[others], hull, params,
+                                              None if first is None else _pairs(first, others))
+            for side, (s_b, ok_b) in enumerate(((made.s_ccw[k], made.ok_ccw[k]), (made.s_cw[k], made.ok_cw[k]),
+                                                (made.hint_ccw[k], made.hint_ok_ccw[k]), (made.hint_cw[k], made.hint_ok_cw[k]))):
+                assert (one[side] is not None) == bool(ok_b), f"robot {k} side {side}: one-robot {one[side]}, batch {ok_b}"
+                if ok_b:
+                    assert 0.0 <= s_b < per and abs((one[side] - s_b + 0.5 * per) % per - 0.5 * per) < TOL
+        assert not (made.hint_ok_ccw & made.ok_ccw).any() and not (made.hint_ok_cw & made.ok_cw).any()  # one per side
+        assert not (made.ok_ccw[~att].any() or made.ok_cw[~att].any())  # free robots announce nothing
+        assert not (made.hint_ok_ccw[~att].any() or made.hint_ok_cw[~att].any())
+        first = made
     return made
 
 
@@ -180,6 +195,24 @@ def test_the_seeded_sweep_reaches_the_relay_and_its_refusals() -> None:
     """The agreement above means something only if the sweep takes announcements, and also refuses some."""
     took = [t for seed in range(40) for law in (LAW, LAWS["no-hop"], LAWS["own-side"]) for t in _agree(seed, RECT, TUGS, law)]
     assert sum(took) >= 5 and len(took) - sum(took) >= 5, f"relayed {sum(took)} of {len(took)}"
+
+
+def test_the_seeded_sweep_reaches_gap_hints_that_turn_a_blind_robot() -> None:
+    """... and only if chains hint at far gaps, and a hint sends some blind robots against their parity."""
+    law, hints, turned = LAWS["default"], 0, 0
+    for seed in range(60):
+        world, att = _world(seed, RECT, TUGS, law)
+        made = _check_announcements(law, world, att, RECT, TUGS)
+        hints += int(made.hint_ok_ccw.sum() + made.hint_ok_cw.sum())
+        for i in np.flatnonzero(~att):
+            order = np.concatenate(([i], np.delete(np.arange(len(world)), i)))
+            pos, flags = world[order], att[order]
+            for number in (0, 1):
+                numbered = dataclasses.replace(law, own_index=number)
+                plan = numbered.plan(pos, flags, RECT, TUGS, announcements=made.take(order))
+                unhinted = dataclasses.replace(numbered, gap_hints=False).plan(pos, flags, RECT, TUGS, announcements=made.take(order))
+                turned += abs(plan.delta[0]) == 1e300 and plan.delta[0] != unhinted.delta[0]
+    assert hints >= 10 and turned >= 3, f"hints {hints}, blind robots turned {turned}"
 
 
 class _Recording:
@@ -225,11 +258,14 @@ def test_the_simulation_hears_announcements_one_state_period_late() -> None:
 KEEP = dataclasses.replace(LAW, relay_keep=True, relay_keep_s=1.0)  # the kept point as session 6 made it
 
 
-def _kept_pair(k: KeptPoints | None, row: int = 0) -> tuple[float, bool, float] | None:
-    """The one-robot form's ``kept``: row ``row`` of the batch's, None where nothing is kept."""
-    if k is None or not k.ok[row]:
+def _kept_pair(k: KeptPoints | None, row: int = 0) -> tuple[float, bool, float, float] | None:
+    """The one-robot form's ``kept``: row ``row`` of the batch's, None where nothing is kept (NaN ``s`` where
+    only a sweep direction is)."""
+    if k is None or not (k.ok[row] or k.sweep[row] != 0.0):
         return None
-    return float(k.s[row]), bool(k.up[row]), float(k.heard_s[row])
+    if not k.ok[row]:
+        return math.nan, False, 0.0, float(k.sweep[row])
+    return float(k.s[row]), bool(k.up[row]), float(k.heard_s[row]), float(k.sweep[row])
 
 
 def test_a_kept_point_nearer_than_every_point_heard_is_kept_until_it_goes_stale() -> None:
@@ -241,7 +277,7 @@ def test_a_kept_point_nearer_than_every_point_heard_is_kept_until_it_goes_stale(
     assert first.relayed[0] and first.kept is not None and first.kept.ok[0] and first.kept.up[0]
     assert abs(first.kept.s[0] - made.s_ccw[5]) < TOL and first.kept.heard_s[0] == 3.0  # heard now
     assert not first.kept.ok[1:].any()  # attached robots keep nothing
-    cw_only = Announcements(made.s_ccw, made.s_cw, np.zeros(6, dtype=bool), made.ok_cw)
+    cw_only = Announcements.verified(made.s_ccw, made.s_cw, np.zeros(6, dtype=bool), made.ok_cw)
     for law, t, expect, heard_s in ((KEEP, 3.5, made.s_ccw[5] - 6.02, 3.0),  # kept: nearer, heard 0.5 s ago
                                     (KEEP, 4.0, made.s_cw[1] - 6.02, 4.0),  # 1 s old: gone, the heard one
                                     (LAW, 3.5, made.s_cw[1] - 6.02, None)):  # without relay_keep: turns round
@@ -268,7 +304,7 @@ def test_a_kept_point_taken_meanwhile_is_moved_on_past_what_the_robot_sees() -> 
     late = np.array([-1.5 - 0.27, 0.75 + 0.27])
     now, att_now = np.vstack([world, late]), np.append(att, False)
     kept = KeptPoints(np.array([7.434] + [0.0] * 5), np.array([True] + [False] * 5), np.array([True] + [False] * 5),
-                      np.array([1.0] + [0.0] * 5))
+                      np.array([1.0] + [0.0] * 5), np.zeros(6))
     plan = KEEP.plan(now, att_now, RECT, TUGS, announcements=Announcements.none(6), kept=kept, t_s=1.5)
     assert plan.relayed[0] and abs(plan.delta[0] - (7.5 + 0.704 - 6.02)) < TOL
     assert abs(plan.kept.s[0] - (7.5 + 0.704)) < TOL and plan.kept.heard_s[0] == 1.0  # moved on, not heard anew
@@ -279,7 +315,8 @@ KEEPS = {"keep": KEEP, "own-side": CaptureLaw(relay=True, relay_keep=True, relay
          "no-hop": CaptureLaw(relay=True, relay_keep=True, relay_hop=False),
          "short": CaptureLaw(relay=True, relay_keep=True, relay_keep_s=0.05),
          "value": CaptureLaw(relay=True, relay_keep=True, relay_pick="value"),
-         "value-0": CaptureLaw(relay=True, relay_keep=True, relay_pick="value", relay_pick_gain=0.0)}
+         "value-0": CaptureLaw(relay=True, relay_keep=True, relay_pick="value", relay_pick_gain=0.0),
+         "default": CaptureLaw(), "default-1": CaptureLaw(own_index=1)}
 
 
 @settings(derandomize=True, max_examples=80, deadline=None)
@@ -311,17 +348,20 @@ def _agree_kept(seed: int, hull: Hull, params: FieldParams, age: float, law: Cap
         m = len(pos)
         kept = KeptPoints.none(m).put(np.array([0]), KeptPoints(np.array([rng.uniform(0.0, hull.perimeter)]),
                                                                  np.array([rng.random() < 0.5]), np.array([True]),
-                                                                 np.array([5.0 - age])))
+                                                                 np.array([5.0 - age]),
+                                                                 np.array([float(rng.integers(-1, 2))])))
         batch_ann = None if hearing == "none" else ann
         one_ann = None if hearing == "none" else _pairs(ann, range(1, m))
         batch_u, batch_kept = law.steer(pos, flags, hull, params, announcements=batch_ann, kept=kept, t_s=5.0)
         one_u, one_kept = law.steer_of_one(pos[0], pos[1:], flags[1:], hull, params, one_ann, _kept_pair(kept), 5.0)
         np.testing.assert_allclose(one_u, batch_u[0], rtol=0.0, atol=TOL, err_msg=f"seed {seed} robot {i}")
-        assert (one_kept is None) == (not batch_kept.ok[0])
-        if one_kept is not None:
+        assert (one_kept is None) == (not batch_kept.ok[0] and batch_kept.sweep[0] == 0.0)
+        if one_kept is not None and batch_kept.ok[0]:
             assert abs((one_kept[0] - batch_kept.s[0] + 0.5 * hull.perimeter) % hull.perimeter - 0.5 * hull.perimeter) < TOL
-            assert one_kept[1:] == (bool(batch_kept.up[0]), float(batch_kept.heard_s[0]))
+            assert one_kept[1:] == (bool(batch_kept.up[0]), float(batch_kept.heard_s[0]), float(batch_kept.sweep[0]))
             used += one_kept[2] != 5.0
+        elif one_kept is not None:
+            assert math.isnan(one_kept[0]) and one_kept[3] == batch_kept.sweep[0]
     return used
 
 
@@ -334,7 +374,8 @@ def test_the_ship_trial_that_never_grasped_with_the_relay_grasps_with_the_kept_p
     cfg = load_config("configs/scenarios/ship.toml")
     starts = start_positions(cfg, 1000, 1)[[189]]
     sim = dataclasses.replace(swarm_params(cfg), horizon_s=40.0)
-    law = dataclasses.replace(cfg.controller.build_law("capture"), relay_pick="nearest", funnel=0.5, relay_keep_s=1.0)
+    law = dataclasses.replace(cfg.controller.build_law("capture"), relay_pick="nearest", funnel=0.5, relay_keep_s=1.0,
+                              sweep_memory=False, gap_hints=False)  # the law of session 6
     alone = simulate(starts, cfg.hull, cfg.field, dataclasses.replace(law, relay=True, relay_keep=False), sim)
     kept = simulate(starts, cfg.hull, cfg.field, dataclasses.replace(law, relay=True, relay_keep=True), sim)
     assert alone.attached.sum() == 19 and not np.isfinite(alone.time_to_grasp_s[0])
@@ -378,7 +419,7 @@ def test_a_kept_point_on_the_other_side_is_not_taken_with_own_side() -> None:
     law = CaptureLaw(relay=True, relay_keep=True, relay_own_side=True, own_index=1)  # sweeps clockwise
     made = law.announce(world, att, RECT, TUGS)
     ccw_kept = KeptPoints(np.array([made.s_ccw[5]] + [0.0] * 5), np.array([True] + [False] * 5),
-                          np.array([True] + [False] * 5), np.array([3.0] + [0.0] * 5))
+                          np.array([True] + [False] * 5), np.array([3.0] + [0.0] * 5), np.zeros(6))
     plan = law.plan(world, att, RECT, TUGS, announcements=Announcements.none(6), kept=ccw_kept, t_s=3.2)
     assert not plan.relayed[0] and plan.delta[0] == -1e300  # its own clockwise sweep, not the kept ccw point
     u, kept = law.steer_of_one(world[0], world[1:], att[1:], RECT, TUGS, _pairs(Announcements.none(6), range(1, 6)),
@@ -440,3 +481,42 @@ def test_the_agreement_reaches_robots_that_the_value_pick_turns() -> None:
     kept = sum(_agree_kept(seed, RECT, TUGS, 0.3, KEEPS["value-0"], hearing) for seed in range(30)
                for hearing in ("heard", "nothing"))
     assert kept >= 10, kept
+
+
+def test_a_blind_robot_sweeps_on_the_way_its_dropped_point_lay() -> None:
+    # sweep_memory: robot 0 numbered 1 (its parity sweeps clockwise) over the chain, hearing nothing, kept a
+    # counter-clockwise point last heard 2 s ago (older than relay_keep_s: dropped) and remembers its way:
+    # it sweeps on counter-clockwise; without the memory it turns back clockwise (the bow-cone cycle)
+    world, att = _chain(6.02, [4.6, 5.31, 6.02, 6.73, 7.44])
+    law = CaptureLaw(own_index=1)
+    old = KeptPoints(np.array([7.8] + [0.0] * 5), np.array([True] + [False] * 5), np.array([True] + [False] * 5),
+                     np.array([1.0] + [0.0] * 5), np.array([1.0] + [0.0] * 5))
+    for memory, way in ((True, 1e300), (False, -1e300)):
+        numbered = dataclasses.replace(law, sweep_memory=memory)
+        plan = numbered.plan(world, att, RECT, TUGS, announcements=Announcements.none(6), kept=old, t_s=3.0)
+        assert not plan.relayed[0] and plan.delta[0] == way
+        assert plan.kept.sweep[0] == (1.0 if memory else 0.0) and not plan.kept.ok[0] and plan.kept.sweep[1:].tolist() == [0.0] * 5
+        u, kept = numbered.steer_of_one(world[0], world[1:], att[1:], RECT, TUGS, _pairs(Announcements.none(6), range(1, 6)),
+                                        _kept_pair(old), 3.0)
+        np.testing.assert_allclose(u, numbered.steer(world, att, RECT, TUGS, announcements=Announcements.none(6),
+                                                     kept=old, t_s=3.0)[0][0], rtol=0.0, atol=TOL)
+        assert (kept is None) == (not memory) and (kept is None or (math.isnan(kept[0]) and kept[3] == 1.0))
+
+
+def test_the_ship_trial_of_seed_2_that_left_a_robot_circling_in_the_bow_cone_grasps() -> None:
+    # ship, seed 2, trial 300 of 1000 (docs/capture.md §5.5, §5.6): with the law of session 7 one robot swept
+    # clockwise in the bow's vertex cone, heard a better point counter-clockwise at the cone's end, turned,
+    # lost it before it crossed the cone and swept clockwise again, for the whole horizon. The sweep memory
+    # alone ends it (the robot sweeps on the way the point lay), and so do the gap hints alone
+    from tugswarm.config import load_config
+    from tugswarm.study import start_positions, swarm_params
+
+    cfg = load_config("configs/scenarios/ship.toml")
+    starts = start_positions(cfg, 1000, 2)[[300]]
+    sim = dataclasses.replace(swarm_params(cfg), horizon_s=40.0)
+    law = cfg.controller.build_law("capture")
+    for options, grasps in (({"sweep_memory": False, "gap_hints": False}, False), ({"gap_hints": False}, True),
+                            ({"sweep_memory": False}, True), ({}, True)):
+        res = simulate(starts, cfg.hull, cfg.field, dataclasses.replace(law, **options), sim)
+        assert bool(res.attached.all()) == grasps, options
+        assert np.isfinite(res.time_to_grasp_s[0]) == grasps and (not grasps or res.time_to_grasp_s[0] < 25.0)

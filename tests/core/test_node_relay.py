@@ -28,10 +28,11 @@ CFG = make_config(controller__law="capture", controller__law_options={"relay": T
 
 
 def _attached_state(t: float, seq: int, tug_id: str, x: float, y: float,
-                    relay: tuple[float | None, float | None] = (None, None)) -> TugState:
+                    relay: tuple[float | None, ...] = (None, None)) -> TugState:
+    hints = relay[2:] if len(relay) > 2 else (None, None)
     return TugState(tug_id=tug_id, seq=seq, t=t, x_m=x, y_m=y, vx_mps=0.0, vy_mps=0.0, cov_xx_m2=1e-4, cov_xy_m2=0.0,
                     cov_yy_m2=1e-4, yaw_rad=0.0, phase=WirePhase.ATTACHED, attached=True, relay_ccw_m=relay[0],
-                    relay_cw_m=relay[1])
+                    relay_cw_m=relay[1], hint_ccw_m=hints[0], hint_cw_m=hints[1])
 
 
 def test_an_attached_tug_announces_what_it_verifies_and_a_free_one_announces_nothing() -> None:
@@ -57,7 +58,7 @@ def test_an_attached_tug_announces_what_it_verifies_and_a_free_one_announces_not
     assert ctl is not None
     expected = capture_announcement_of_one(loop.core.law, ctl.body_position_m, np.zeros((0, 2)), np.zeros(0, dtype=bool),
                                            CFG.hull, CFG.field)
-    assert (last.relay_ccw_m, last.relay_cw_m) == expected
+    assert (last.relay_ccw_m, last.relay_cw_m, last.hint_ccw_m, last.hint_cw_m) == expected
     wire = payloads.encode(last)
     back = payloads.decode("tug-state", wire)  # (float32 velocities, covariances and yaw on the wire)
     assert wire[0] == 2 and (back.relay_ccw_m, back.relay_cw_m, back.attached) == (last.relay_ccw_m, last.relay_cw_m, True)
@@ -148,6 +149,50 @@ def test_a_free_tug_keeps_the_heard_point_through_its_ticks_until_it_goes_stale(
     assert heading[(False, 0.25)] < -0.05 and heading[(True, 0.25)] < -0.05  # both heard it: west
     assert heading[(False, 0.8)] > 0.05  # silent teller, nothing kept: back east
     assert heading[(True, 0.8)] < -0.05  # kept: still west, 0.5 s after it was last heard
-    s_kept, up, heard_s = kept_at[0.8]
-    assert abs(s_kept - ccw) < 1e-9 and up and 0.1 <= heard_s < 0.3
-    assert heading[(True, 1.6)] > 0.05 and kept_at[1.6] is None  # more than relay_keep_s later: dropped
+    s_kept, up, heard_s, way = kept_at[0.8]
+    assert abs(s_kept - ccw) < 1e-9 and up and 0.1 <= heard_s < 0.3 and way == 1.0
+    # more than relay_keep_s later: the point is dropped (above the lane it aims at the nearer end it sees,
+    # east), and only the way it lay is remembered (sweep_memory: for when it sweeps blind in the lane)
+    assert heading[(True, 1.6)] > 0.05 and math.isnan(kept_at[1.6][0]) and kept_at[1.6][3] == 1.0
+
+
+def test_a_blind_tug_in_the_lane_sweeps_towards_the_nearer_gap_hint_it_hears() -> None:
+    # gap_hints: over the chain, in the lane, tug1 (index 0: its parity sweeps counter-clockwise, west along
+    # the top edge) verifies nothing and hears no point it may land on; a chain tug's state hints at a free
+    # point 1 m clockwise and another 2 m counter-clockwise: it heads clockwise (east) instead, and an
+    # attached tug passes on what an attached neighbour beyond it hinted, in its own state
+    chain = _chain()
+    pts = np.array([(x, y) for _, x, y in chain])
+    law = CaptureLaw()
+    lane = law.spacing(CFG.field)[2]
+    own = np.array([0.2, 0.35 + 0.25 + lane])
+    plan = law.plan(np.vstack([own, pts]), np.array([False] + [True] * len(pts)), CFG.hull, CFG.field)
+    assert not (plan.free_here[0] or plan.verified_right[0] or plan.verified_left[0]) and plan.delta[0] == 1e300
+    per = CFG.hull.perimeter
+    hint = (None, None, float((plan.s[0] + 2.0) % per), float((plan.s[0] - 1.0) % per))
+    teller = chain[1][0]
+
+    def states(t: float, k: int) -> list:
+        return [Received(t=t, message=_attached_state(t, k + 1, i, x, y, hint if i == teller else (None, None)), key_id=i)
+                for i, x, y in chain]
+
+    seen = {}
+    for case, options in (("hints", {}), ("no hints", {"gap_hints": False})):
+        cfg = make_config(controller__law="capture", controller__law_options=options)
+        loop = Loop(TugCore(cfg, "tug1"), ScriptedVehicle(cfg, *own, yaw=-math.pi / 2), extra=states)
+        loop.start()
+        loop.run(0.3)
+        ctl = loop.core.control
+        assert ctl is not None and ctl.valid
+        seen[case] = ctl.field_velocity_mps
+        if not options:
+            assert ctl.relay_kept is not None and ctl.relay_kept[3] == -1.0  # remembered: clockwise
+    assert seen["no hints"][0] < -0.05 and seen["hints"][0] > 0.05
+    # the chain tug east of the teller, attached, verifies nothing counter-clockwise (west: the chain goes on)
+    # and hears the teller's hint there: it passes it on
+    k = 2
+    others = [j for j in range(len(chain)) if j != k]
+    near = [j for j in others if np.hypot(*(pts[j] - pts[k])) - 0.5 < CFG.field.ds]
+    said = [hint if chain[j][0] == teller else (None,) * 4 for j in near]
+    out = law.announcement_of_one(pts[k], pts[near], np.ones(len(near), dtype=bool), CFG.hull, CFG.field, said)
+    assert out[0] is None and out[2] == hint[2]

@@ -12,6 +12,7 @@ countable ``reason`` (``version``, ``length``, ``nan``, ``enum``, ``id``, ``rang
 | --- | --- | --- |
 | tug-state v1 | ver, id16, seq u32, t, x, y (f64), vx, vy, cov xx/xy/yy, yaw (f32), phase u8, flags u8 | 71 |
 | tug-state v2 | v1 + relay ccw, relay cw (f64 arc coordinates; flags bits 1, 2 say which are set) | 87 |
+| tug-state v3 | the v2 layout; flags bits 3, 4: the ccw / cw value is a gap hint, not a verified point | 87 |
 | tug-status | ver, id16, seq u32, t f64, phase u8, health u16, dropped/rejected/stale u32, reason, version | 46+ |
 | barge-pose | ver, seq u32, t, x, y (f64), yaw, vx, vy, yaw rate, cov xx/xy/yy, var yaw (f32) | 61 |
 | fleet-cmd | ver, kind u8, seq u32, t f64, issuer id16, target id16 | 46 |
@@ -24,7 +25,10 @@ announced free landing points: an unset one is 0.0 on the wire with its flag bit
 bit with a value outside [0, 1e6] m or an unset one that is not 0.0 is refused, reason ``range``). The
 encoder writes v1 for a state without announcement, byte for byte as before, so mission logs recorded
 before v2 (whose inbound payloads are raw v1 bytes, docs/logs.md) replay with every output identical as
-long as nothing announces; the decoder reads both. Pure: struct and math only.
+long as nothing announces; the decoder reads both. tug-state v3 (session 8, the relay's gap hints) keeps v2's
+layout: a side's value is either the verified point (bit 1 / 2) or a hint (bit 3 / 4), never both (reason
+``enum``); the encoder writes v2 when nothing is hinted, so v2 logs replay identically. Pure: struct and
+math only.
 """
 
 from __future__ import annotations
@@ -74,8 +78,8 @@ __all__ = [
 
 SCHEMA_VERSION = 1
 """Version byte of every kind but tug-state (:data:`KIND_VERSIONS`)."""
-TUG_STATE_VERSION = 2
-"""Newest tug-state layout (2: with the relay's announcement); the decoder also reads 1."""
+TUG_STATE_VERSION = 3
+"""Newest tug-state layout (2: with the relay's announcement, 3: and its gap hints); the decoder also reads 1, 2."""
 
 _TUG_STATE = struct.Struct("<B16sIdddffffffBB")
 _TUG_STATE_V2 = struct.Struct("<B16sIdddffffffBBdd")
@@ -88,6 +92,8 @@ _TRUTH_TUG = struct.Struct("<16sddfffB")
 _ATTACHED = 0x01
 _RELAY_CCW = 0x02  # tug-state v2 only
 _RELAY_CW = 0x04
+_HINT_CCW = 0x08  # tug-state v3 only
+_HINT_CW = 0x10
 
 KINDS: dict[type, str] = {
     TugState: "tug-state",
@@ -101,7 +107,7 @@ KINDS: dict[type, str] = {
 
 KIND_VERSIONS: dict[str, int] = {kind: SCHEMA_VERSION for kind in KINDS.values()} | {"tug-state": TUG_STATE_VERSION}
 """Newest version of each kind's layout (what its encoding name says)."""
-_READS: dict[str, tuple[int, ...]] = {kind: (SCHEMA_VERSION,) for kind in KINDS.values()} | {"tug-state": (1, 2)}
+_READS: dict[str, tuple[int, ...]] = {kind: (SCHEMA_VERSION,) for kind in KINDS.values()} | {"tug-state": (1, 2, 3)}
 
 
 def kind_of(message: Message) -> str:
@@ -130,14 +136,16 @@ def _short_text(value: str, encoding: str) -> bytes:
 
 def _enc_tug_state(m: TugState) -> bytes:
     flags = _ATTACHED if m.attached else 0
-    if m.relay_ccw_m is None and m.relay_cw_m is None:  # v1: nothing announced (module doc)
+    if m.relay_ccw_m is None and m.relay_cw_m is None and m.hint_ccw_m is None and m.hint_cw_m is None:  # v1 (module doc)
         return _TUG_STATE.pack(1, _id(m.tug_id), m.seq, m.t, m.x_m, m.y_m, m.vx_mps, m.vy_mps,
                                m.cov_xx_m2, m.cov_xy_m2, m.cov_yy_m2, m.yaw_rad, m.phase, flags)
     flags |= (_RELAY_CCW if m.relay_ccw_m is not None else 0) | (_RELAY_CW if m.relay_cw_m is not None else 0)
-    return _TUG_STATE_V2.pack(2, _id(m.tug_id), m.seq, m.t, m.x_m, m.y_m, m.vx_mps, m.vy_mps,
-                              m.cov_xx_m2, m.cov_xy_m2, m.cov_yy_m2, m.yaw_rad, m.phase, flags,
-                              0.0 if m.relay_ccw_m is None else m.relay_ccw_m,
-                              0.0 if m.relay_cw_m is None else m.relay_cw_m)
+    flags |= (_HINT_CCW if m.hint_ccw_m is not None else 0) | (_HINT_CW if m.hint_cw_m is not None else 0)
+    ccw = m.relay_ccw_m if m.relay_ccw_m is not None else m.hint_ccw_m
+    cw = m.relay_cw_m if m.relay_cw_m is not None else m.hint_cw_m
+    return _TUG_STATE_V2.pack(3 if flags & (_HINT_CCW | _HINT_CW) else 2, _id(m.tug_id), m.seq, m.t, m.x_m, m.y_m,
+                              m.vx_mps, m.vy_mps, m.cov_xx_m2, m.cov_xy_m2, m.cov_yy_m2, m.yaw_rad, m.phase, flags,
+                              0.0 if ccw is None else ccw, 0.0 if cw is None else cw)
 
 
 def _enc_tug_status(m: TugStatus) -> bytes:
@@ -230,23 +238,31 @@ def _enum(kind: str, cls: Any, value: int) -> Any:
 
 def _dec_tug_state(data: bytes) -> TugState:
     k = "tug-state"
-    v2 = data[0] == 2
-    v = _fixed(k, data, _TUG_STATE_V2 if v2 else _TUG_STATE)
+    version = data[0]  # one that decode() knows
+    v = _fixed(k, data, _TUG_STATE_V2 if version >= 2 else _TUG_STATE)
     _check_floats(k, v[3:12] + v[14:16])
     flags = v[13]
-    if flags & ~(_ATTACHED | _RELAY_CCW | _RELAY_CW if v2 else _ATTACHED):
+    allowed = {1: _ATTACHED, 2: _ATTACHED | _RELAY_CCW | _RELAY_CW}.get(
+        version, _ATTACHED | _RELAY_CCW | _RELAY_CW | _HINT_CCW | _HINT_CW)
+    if flags & ~allowed:
         raise DecodeError(k, "enum", f"flags {flags:#x}")
     relay: list[float | None] = [None, None]
-    if v2:
-        for side, bit in enumerate((_RELAY_CCW, _RELAY_CW)):
+    hint: list[float | None] = [None, None]
+    if version >= 2:
+        for side, (bit, hint_bit) in enumerate(((_RELAY_CCW, _HINT_CCW), (_RELAY_CW, _HINT_CW))):
             value = v[14 + side]
+            if flags & bit and flags & hint_bit:
+                raise DecodeError(k, "enum", f"flags {flags:#x}: a point and a hint on one side")
             if flags & bit:
                 relay[side] = value  # its range: the TugState's own validation (reason "range")
+            elif flags & hint_bit:
+                hint[side] = value
             elif value != 0.0:
                 raise DecodeError(k, "range", f"relay value {value!r} without its flag")
     return TugState(tug_id=_dec_id(k, v[1]), seq=v[2], t=v[3], x_m=v[4], y_m=v[5], vx_mps=v[6], vy_mps=v[7],
                     cov_xx_m2=v[8], cov_xy_m2=v[9], cov_yy_m2=v[10], yaw_rad=v[11], phase=_enum(k, Phase, v[12]),
-                    attached=bool(flags & _ATTACHED), relay_ccw_m=relay[0], relay_cw_m=relay[1])
+                    attached=bool(flags & _ATTACHED), relay_ccw_m=relay[0], relay_cw_m=relay[1],
+                    hint_ccw_m=hint[0], hint_cw_m=hint[1])
 
 
 def _dec_tug_status(data: bytes) -> TugStatus:

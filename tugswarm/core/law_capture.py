@@ -70,8 +70,8 @@ from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
 from tugswarm.core.law_capture_arcs import boundary_at, edge_starts, hop_over_arcs, hull_view, sees_blockers
 from tugswarm.core.law_capture_one import capture_announcement_of_one, capture_steer_of_one, capture_velocity_of_one
-from tugswarm.core.law_capture_relay import (END_SLACK_M, VALUE_TIE, Announcements, KeptPoints, announce, kept_offsets,
-                                             point_values, relayed_offsets)
+from tugswarm.core.law_capture_relay import (END_SLACK_M, VALUE_TIE, Announcements, KeptPoints, announce, hint_sides,
+                                             kept_offsets, point_values, relayed_offsets)
 from tugswarm.core.laws import LAWS, grouped_pairs, register_law, saturate
 
 __all__ = ["Announcements", "CaptureLaw", "KeptPoints", "Plan"]
@@ -199,6 +199,17 @@ class CaptureLaw:
     relay_pick_gain: float = 0.1
     """:attr:`relay_pick` ``"value"``: the fraction by which the most valuable heard point must beat the
     nearest one's ``|rbar|`` to be taken instead."""
+    sweep_memory: bool = True
+    """With :attr:`relay_keep` (whose state carries it), a blind robot in the lane sweeps the way its last
+    relayed point or gap hint lay, not its parity's way: a robot whose kept point expired before it got
+    there goes on towards it instead of turning back (the bow-cone cycle of docs/capture.md §3 b'', which
+    left 1 of 1000 ship trials of seed 2 with a robot free; §5.6). Session 8."""
+    gap_hints: bool = True
+    """With the relay, an attached robot that verifies no free point on a side passes on, as a *hint*, the
+    nearest point announced (or hinted) on that side by an attached neighbour beyond it, so a chain of
+    attached robots tells where its far gaps are; a blind robot in the lane sweeps towards the nearer hint
+    it hears (it lands only on points it or an announcer verifies). Fleet50 2.51 -> 2.1 x the bound
+    (docs/capture.md §5.6). Session 8."""
     name: str = "capture"
 
     def __post_init__(self) -> None:
@@ -234,21 +245,23 @@ class CaptureLaw:
         return self.relay
 
     def announce(self, positions: NDArray[np.float64], attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
-                 groups: NDArray[np.int64] | None = None) -> Announcements | None:
+                 groups: NDArray[np.int64] | None = None, heard: Announcements | None = None) -> Announcements | None:
         """What each attached robot announces from its own view (``law_capture_relay.announce``), for
-        :meth:`velocities` of a later step; None without :attr:`relay`."""
+        :meth:`velocities` of a later step; ``heard``: what the robots announced at a past step (the
+        :attr:`gap_hints` pass on their neighbours' points). None without :attr:`relay`."""
         if not self.relay:
             return None
-        return announce(self, positions, attached, hull, params, groups)
+        return announce(self, positions, attached, hull, params, groups, heard)
 
     def announcement_of_one(self, own: NDArray[np.float64], neighbours: NDArray[np.float64],
-                            neighbours_attached: NDArray[np.bool_], hull: Hull,
-                            params: FieldParams) -> tuple[float | None, float | None]:
-        """``(ccw, cw)``: what the attached robot at ``own`` announces (:meth:`announce`'s row 0, on floats);
-        ``(None, None)`` without :attr:`relay`."""
+                            neighbours_attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
+                            announcements: Any = None) -> tuple[float | None, float | None, float | None, float | None]:
+        """``(ccw, cw, hint_ccw, hint_cw)``: what the attached robot at ``own`` announces (:meth:`announce`'s
+        row 0, on floats; ``announcements``: what the neighbours announced, as for :meth:`velocity_of_one`);
+        all None without :attr:`relay`."""
         if not self.relay:
-            return None, None
-        return capture_announcement_of_one(self, own, neighbours, neighbours_attached, hull, params)
+            return None, None, None, None
+        return capture_announcement_of_one(self, own, neighbours, neighbours_attached, hull, params, announcements)
 
     def spacing(self, params: FieldParams) -> tuple[float, float, float, float]:
         """``(c_safe, D, lane, claim)`` for these field parameters [m]: kept clearance, landing spacing
@@ -316,6 +329,13 @@ class CaptureLaw:
         go_r = ok_r & (~ok_l | (x_right <= -x_left))
         nearer = np.where(x_right <= -x_left, x_right, x_left)
         sweep = np.where(self.robot_numbers(n, groups) % 2 == 1, -np.inf, np.inf) if self.sweep_by_parity else np.inf
+        remember = self.relay and self.relay_keep and self.sweep_memory
+        if remember and kept is not None:  # the way the last relayed point or hint lay
+            sweep = np.where(kept.sweep != 0.0, np.copysign(np.inf, kept.sweep), sweep)
+        hint = np.zeros(n)
+        if self.relay and self.gap_hints and announcements is not None:  # towards the nearer far gap heard of
+            hint = hint_sides(s, perimeter, me, ot, announcements)
+            sweep = np.where(hint != 0.0, np.copysign(np.inf, hint), sweep)
         blind = np.where(e > self.approach_height * lane, nearer, sweep)
         relayed = np.zeros(n, dtype=bool)
         heard, last_heard = np.full(n, np.nan), np.full(n, t_s)  # the relayed offset, and when it was heard
@@ -385,8 +405,11 @@ class CaptureLaw:
         if self.relay and self.relay_keep:
             keeping = relayed & ~att
             point = np.where(keeping, heard, 0.0)
+            way = np.zeros(n) if kept is None or not remember else kept.sweep
+            if remember:
+                way = np.where(relayed & (point != 0.0), np.sign(point), np.where(hint != 0.0, hint, way))
             new_kept = KeptPoints(np.where(keeping, np.mod(s + point, perimeter), 0.0), keeping & (point >= 0.0),
-                                  keeping, np.where(keeping, last_heard, 0.0))
+                                  keeping, np.where(keeping, last_heard, 0.0), np.where(att, 0.0, way))
         return Plan(
             s=s, clearance=e, free_here=free_here, x_right=x_right, x_left=x_left, verified_right=ok_r,
             verified_left=ok_l, relayed=relayed & ~att, kept=new_kept, delta=delta, nominal=u,
@@ -435,10 +458,10 @@ class CaptureLaw:
 
     def steer_of_one(self, own: NDArray[np.float64], neighbours: NDArray[np.float64],
                      neighbours_attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
-                     announcements: Any = None, kept: tuple[float, bool, float] | None = None,
+                     announcements: Any = None, kept: tuple[float, bool, float, float] | None = None,
                      t_s: float = 0.0) -> tuple[NDArray[np.float64], tuple[float, bool, float] | None]:
         """:meth:`velocity_of_one` with the relayed point kept between steps (:attr:`relay_keep`): row 0 of
-        :meth:`steer`; ``kept`` is ``(s, up, heard_s)`` or None, as returned the step before."""
+        :meth:`steer`; ``kept`` is ``(s, up, heard_s, sweep)`` or None, as returned the step before."""
         u, kept_now = capture_steer_of_one(self, own, neighbours, neighbours_attached, hull, params,
                                            announcements=announcements, kept=kept, t_s=t_s)
         return np.array(u), kept_now

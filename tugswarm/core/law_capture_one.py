@@ -268,12 +268,17 @@ def _inputs(own: Any, neighbours: Any, neighbours_attached: Any) -> tuple[float,
 
 
 def capture_announcement_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_attached: Any,
-                                hull: Hull, params: FieldParams) -> tuple[float | None, float | None]:
-    """Row 0 of ``law_capture_relay.announce(law, vstack([own, neighbours]), [True, *neighbours_attached], ...)``.
+                                hull: Hull, params: FieldParams, announcements: Any = None
+                                ) -> tuple[float | None, float | None, float | None, float | None]:
+    """Row 0 of ``law_capture_relay.announce(law, vstack([own, neighbours]), [True, *neighbours_attached], ...,
+    heard)``.
 
-    What the attached robot at ``own`` announces from its own view: ``(ccw, cw)``, the arc coordinates
-    [m] of the nearest free landing points counter-clockwise and clockwise of it that it verifies, None
-    where it verifies none. Raises as :func:`capture_velocity_of_one`.
+    What the attached robot at ``own`` announces from its own view: ``(ccw, cw, hint_ccw, hint_cw)``, the
+    arc coordinates [m] of the nearest free landing points counter-clockwise and clockwise of it that it
+    verifies, None where it verifies none, and on a side it verifies none of, with ``law.gap_hints``, the
+    nearest point an attached neighbour beyond it announced or hinted on that side (``announcements``: per
+    neighbour what it announced, as for :func:`capture_steer_of_one`; ``law_capture_relay.chain_hints``).
+    Raises as :func:`capture_velocity_of_one`.
     """
     g = _geom(hull)
     rho = params.robot_radius
@@ -282,9 +287,12 @@ def capture_announcement_of_one(law: CaptureLaw, own: Any, neighbours: Any, neig
     px, py, nbrs, flags = _inputs(own, neighbours, neighbours_attached)
     q0x, q0y, _, n0x, n0y, sd, edge0, offset0, s0 = _project(hull, g, px, py)
     ahead0, behind0 = _half_widths(g, edge0, offset0, q0x, q0y, landing)
+    if announcements is not None and len(announcements) != len(nbrs):
+        raise ValueError(f"announcements: {len(announcements)} for {len(nbrs)} neighbours")
     arcs = []
+    chained: list[tuple[float, tuple[float | None, ...]]] = []  # (rel, announcement) of attached neighbours in range
     two_rho, ds = 2.0 * rho, params.ds
-    for (xj, yj), att_j in zip(nbrs, flags):
+    for m, ((xj, yj), att_j) in enumerate(zip(nbrs, flags)):
         dx, dy = px - xj, py - yj
         if not math.sqrt(dx * dx + dy * dy) - two_rho < ds:
             continue
@@ -293,6 +301,8 @@ def capture_announcement_of_one(law: CaptureLaw, own: Any, neighbours: Any, neig
             ahead, behind = _half_widths(g, edge, offset, qx, qy, landing)
             rel = (s_j - s0 + 0.5 * perimeter) % perimeter - 0.5 * perimeter
             arcs.append((rel - behind, rel + ahead))
+            if att_j and announcements is not None:
+                chained.append((rel, tuple(announcements[m])))
     height = law.verify_slack * claim
     reach = params.neighbour_range
     out: list[float | None] = []
@@ -300,7 +310,42 @@ def capture_announcement_of_one(law: CaptureLaw, own: Any, neighbours: Any, neig
         x = _hop(arcs, x0, direction > 0)
         seen = _sees_blockers(g, n0x, n0y, sd, s0, x, direction, landing, rho, height, reach)
         out.append((s0 + x) % perimeter if seen else None)
-    return out[0], out[1]
+    hints: list[float | None] = [None, None]
+    if law.gap_hints:
+        for side, up in enumerate((True, False)):
+            if out[side] is not None:
+                continue
+            best = math.inf
+            for rel, said in chained:
+                point = _heard_point(said, side)
+                if point is None or not (rel > 0.0 if up else rel < 0.0):
+                    continue
+                dist = (point - s0) % perimeter if up else (s0 - point) % perimeter
+                if dist > abs(rel):
+                    best = min(best, dist)
+            if math.isfinite(best):
+                hints[side] = (s0 + best) % perimeter if up else (s0 - best) % perimeter
+    return out[0], out[1], hints[0], hints[1]
+
+
+def _heard_point(said: tuple[float | None, ...], side: int) -> float | None:
+    """A neighbour's verified point on ``side`` (0: counter-clockwise, 1: clockwise), else its hint there."""
+    point = said[side]
+    return said[2 + side] if point is None and len(said) > 2 else point
+
+
+def _hint_side(s0: float, perimeter: float, heard: list[tuple[float | None, ...]]) -> float:
+    """``law_capture_relay.hint_sides`` for one robot: +1 / -1 / 0."""
+    d_ccw = d_cw = math.inf
+    for said in heard:
+        ccw, cw = _heard_point(said, 0), _heard_point(said, 1)
+        if ccw is not None:
+            d_ccw = min(d_ccw, (ccw - s0) % perimeter)
+        if cw is not None:
+            d_cw = min(d_cw, (s0 - cw) % perimeter)
+    if math.isinf(d_ccw) and math.isinf(d_cw):
+        return 0.0
+    return 1.0 if d_ccw <= d_cw else -1.0
 
 
 def _relayed(s0: float, perimeter: float, heard: list[tuple[float | None, float | None]],
@@ -354,8 +399,8 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
 
 def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_attached: Any,
                          hull: Hull, params: FieldParams, trace: dict[str, Any] | None = None,
-                         announcements: Any = None, kept: tuple[float, bool, float] | None = None,
-                         t_s: float = 0.0) -> tuple[tuple[float, float], tuple[float, bool, float] | None]:
+                         announcements: Any = None, kept: tuple[float, bool, float, float] | None = None,
+                         t_s: float = 0.0) -> tuple[tuple[float, float], tuple[float, bool, float, float] | None]:
     """Row 0 of ``law.steer(vstack([own, neighbours]), [False, *neighbours_attached], hull, params, ...)``.
 
     Args:
@@ -367,15 +412,18 @@ def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_
             holds for row 0 (``s``, ``clearance``, ``free_here``, ``x_right``, ``x_left``, ``delta``,
             ``nominal``; ``verified_right`` and ``verified_left`` when blocked), ``yielded`` and
             ``relayed``, so a test can say where the two forms part.
-        announcements: None, or per neighbour ``(ccw, cw)``, the arc coordinates it announced (None for
-            none): the batch's ``announcements`` rows 1..M (``law_capture_relay.Announcements``). Heard
-            only with ``law.relay``, from neighbours within range.
-        kept, t_s: with ``law.relay_keep``, the relayed point kept from the previous step, ``(s, up,
-            heard_s)`` (``law_capture_relay.KeptPoints`` row 0) or None, and the time now [s].
+        announcements: None, or per neighbour ``(ccw, cw)`` or ``(ccw, cw, hint_ccw, hint_cw)``, the arc
+            coordinates it announced (None for none; the hints: ``law.gap_hints``): the batch's
+            ``announcements`` rows 1..M (``law_capture_relay.Announcements``). Heard only with
+            ``law.relay``, from neighbours within range.
+        kept, t_s: with ``law.relay_keep``, what the robot kept from the previous step, ``(s, up, heard_s,
+            sweep)`` (``law_capture_relay.KeptPoints`` row 0; ``s`` NaN when only the sweep direction is
+            kept) or None, and the time now [s].
 
     Returns:
-        ``((u_x, u_y), kept)``: the velocity [m/s] and the relayed point to keep for the next step (None
-        when the robot is not steered by one, or without ``law.relay_keep``).
+        ``((u_x, u_y), kept)``: the velocity [m/s] and what to keep for the next step (None when the
+        robot is steered by no relayed point and remembers no sweep direction, or without
+        ``law.relay_keep``).
 
     Raises:
         ValueError: naming ``positions`` when a coordinate is not finite (as the batch's pair search), or
@@ -420,7 +468,10 @@ def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_
     next_right = min((lo for lo, _ in arcs if lo >= 0.0), default=math.inf)
     next_left = max((hi for _, hi in arcs if hi <= 0.0), default=-math.inf)
     relayed = False
-    kept_now: tuple[float, bool, float] | None = None
+    kept_now: tuple[float, bool, float, float] | None = None
+    remember = law.relay and law.relay_keep and law.sweep_memory
+    way = kept[3] if remember and kept is not None and len(kept) > 3 else 0.0  # law.sweep_memory
+    hint = _hint_side(s0, perimeter, heard) if law.relay and law.gap_hints and heard else 0.0
     stretch: tuple[float, float] | None = None  # the landing stretch (law_capture.CaptureLaw._better_vertex)
     if free_here:  # grasp ascent on a free stretch; vertices are the maxima of |rbar|
         sigma = _sign(q0x * g.tx[edge0] + q0y * g.ty[edge0]) if on_edge0 else 0.0
@@ -441,6 +492,10 @@ def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_
         else:
             number = 0 if law.own_index is None else law.own_index
             sweep = -_BIG if law.sweep_by_parity and number % 2 == 1 else _BIG  # counter-clockwise if even
+            if way != 0.0:  # the way the last relayed point or hint lay
+                sweep = math.copysign(_BIG, way)
+            if hint != 0.0:  # towards the nearer far gap heard of
+                sweep = math.copysign(_BIG, hint)
             side = 0.0 if e > law.approach_height * lane or not law.relay_own_side else _sign(sweep)
             by_value = law.relay_pick == "value"
 
@@ -464,11 +519,17 @@ def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_
             if relay is not None:  # one hop: a neighbour's verified free point (law_capture_relay.py)
                 delta, relayed = relay, True
                 if law.relay_keep:
-                    kept_now = ((s0 + relay) % perimeter, relay >= 0.0, last_heard)
+                    kept_now = ((s0 + relay) % perimeter, relay >= 0.0, last_heard, 0.0)
             elif e > law.approach_height * lane:
                 delta = x_right if x_right <= -x_left else x_left
             else:  # the own sweep
                 delta = sweep
+    if remember:  # law_capture.CaptureLaw.sweep_memory: the relayed point's side, else the hint's, else as before
+        way = _sign(delta) if relayed and delta != 0.0 else hint if hint != 0.0 else way
+        if kept_now is not None:
+            kept_now = (*kept_now[:3], way)
+        elif way != 0.0:
+            kept_now = (math.nan, False, 0.0, way)
     if stretch is not None and law.vertex_gain is not None and not math.isinf(delta):
         delta = _better_vertex(g, s0, delta, stretch, params.neighbour_range, law.vertex_gain,
                                (n0x, n0y, sd, landing, rho, law.verify_slack * claim))

@@ -44,8 +44,8 @@ from tugswarm.core.law_capture_arcs import (END_SLACK_M, KEEP_EPS_S, VALUE_TIE, 
 if TYPE_CHECKING:
     from tugswarm.core.law_capture import CaptureLaw
 
-__all__ = ["Announcements", "KeptPoints", "announce", "kept_offsets", "point_values", "relayed_offsets", "END_SLACK_M",
-           "VALUE_TIE"]
+__all__ = ["Announcements", "KeptPoints", "announce", "chain_hints", "hint_sides", "kept_offsets", "point_values",
+           "relayed_offsets", "END_SLACK_M", "VALUE_TIE"]
 
 
 class _RobotRows:
@@ -72,18 +72,36 @@ class _RobotRows:
 class Announcements(_RobotRows):
     """Per robot (arrays of length M): the announced free points, arc coordinates [m] and validity.
 
-    An invalid entry's coordinate is 0.0 (never NaN: it goes on the wire). Only attached robots announce.
+    ``s_*``/``ok_*``: the points the announcer verifies from its own view (a listener may land there).
+    ``hint_*``/``hint_ok_*`` (:attr:`CaptureLaw.gap_hints <tugswarm.core.law_capture.CaptureLaw.gap_hints>`),
+    only on a side with no verified point: the nearest free point on that side that an attached neighbour
+    beyond it announced, verified or hinted in turn (a chain's far gap; a listener sweeps towards it, never
+    lands on it unverified). An invalid entry's coordinate is 0.0 (never NaN: it goes on the wire). Only
+    attached robots announce.
     """
 
     s_ccw: NDArray[np.float64]
     s_cw: NDArray[np.float64]
     ok_ccw: NDArray[np.bool_]
     ok_cw: NDArray[np.bool_]
+    hint_ccw: NDArray[np.float64]
+    hint_cw: NDArray[np.float64]
+    hint_ok_ccw: NDArray[np.bool_]
+    hint_ok_cw: NDArray[np.bool_]
 
     @staticmethod
     def none(n: int) -> "Announcements":
         """Nothing announced by any of ``n`` robots."""
-        return Announcements(np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
+        return Announcements(np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool),
+                             np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
+
+    @staticmethod
+    def verified(s_ccw: NDArray[np.float64], s_cw: NDArray[np.float64], ok_ccw: NDArray[np.bool_],
+                 ok_cw: NDArray[np.bool_]) -> "Announcements":
+        """Verified points only, no hints."""
+        n = len(s_ccw)
+        return Announcements(s_ccw, s_cw, ok_ccw, ok_cw, np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool),
+                             np.zeros(n, dtype=bool))
 
 @dataclass(frozen=True, slots=True, eq=False)
 class KeptPoints(_RobotRows):
@@ -91,23 +109,29 @@ class KeptPoints(_RobotRows):
     (:attr:`CaptureLaw.relay_keep <tugswarm.core.law_capture.CaptureLaw.relay_keep>`).
 
     ``s`` the arc coordinate [m] (0.0 where ``ok`` is false), ``up`` true when the point lay
-    counter-clockwise of the robot, ``heard_s`` the time [s] the point was last heard from a neighbour.
+    counter-clockwise of the robot, ``heard_s`` the time [s] the point was last heard from a neighbour;
+    ``sweep`` the direction (+1 counter-clockwise, -1 clockwise, 0 none yet) of the last relayed point or
+    gap hint the robot steered by (:attr:`CaptureLaw.sweep_memory
+    <tugswarm.core.law_capture.CaptureLaw.sweep_memory>`), kept after the point itself is dropped.
     """
 
     s: NDArray[np.float64]
     up: NDArray[np.bool_]
     ok: NDArray[np.bool_]
     heard_s: NDArray[np.float64]
+    sweep: NDArray[np.float64]
 
     @staticmethod
     def none(n: int) -> "KeptPoints":
         """No point kept by any of ``n`` robots."""
-        return KeptPoints(np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n))
+        return KeptPoints(np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n), np.zeros(n))
 
 
 def announce(law: "CaptureLaw", positions: NDArray[np.float64], attached: NDArray[np.bool_], hull: Hull,
-             params: FieldParams, groups: NDArray[np.int64] | None = None) -> Announcements:
-    """What every attached robot announces from its own view (module doc); free robots announce nothing."""
+             params: FieldParams, groups: NDArray[np.int64] | None = None,
+             heard: Announcements | None = None) -> Announcements:
+    """What every attached robot announces from its own view (module doc); free robots announce nothing.
+    ``heard``: what each robot announced at a past step, for the gap hints (:func:`chain_hints`)."""
     p = np.asarray(positions, dtype=float).reshape(-1, 2)
     att = np.asarray(attached, dtype=bool).reshape(-1)
     n = len(p)
@@ -141,7 +165,44 @@ def announce(law: "CaptureLaw", positions: NDArray[np.float64], attached: NDArra
     out.ok_ccw[rows], out.ok_cw[rows] = ok_ccw, ok_cw
     out.s_ccw[rows] = np.where(ok_ccw, np.mod(sr + x_ccw[rows], perimeter), 0.0)
     out.s_cw[rows] = np.where(ok_cw, np.mod(sr + x_cw[rows], perimeter), 0.0)
+    if law.gap_hints and heard is not None:
+        chain = att[bo]
+        chain_hints(out, s, perimeter, att, bm[chain], bo[chain], rel[chain], heard)
     return out
+
+
+def chain_hints(out: Announcements, s: NDArray[np.float64], perimeter: float, att: NDArray[np.bool_],
+                bm: NDArray[np.int64], bo: NDArray[np.int64], rel: NDArray[np.float64], heard: Announcements) -> None:
+    """Fill ``out``'s hints in place: on each side where attached robot ``bm`` verifies no point, the nearest
+    point (verified or hinted) that an attached neighbour ``bo`` on that side (arc offset ``rel``) announced
+    beyond itself, so a hint only ever moves away from its source and never circles back."""
+    for up, s_own, ok_own, s_hint, ok_hint in ((True, out.s_ccw, out.ok_ccw, out.hint_ccw, out.hint_ok_ccw),
+                                              (False, out.s_cw, out.ok_cw, out.hint_cw, out.hint_ok_cw)):
+        point = np.where(heard.ok_ccw, heard.s_ccw, heard.hint_ccw) if up else np.where(heard.ok_cw, heard.s_cw, heard.hint_cw)
+        known = (heard.ok_ccw | heard.hint_ok_ccw) if up else (heard.ok_cw | heard.hint_ok_cw)
+        side = (rel > 0.0) if up else (rel < 0.0)
+        m = side & known[bo]
+        mi, mo, mr = bm[m], bo[m], rel[m]
+        dist = np.mod(point[mo] - s[mi], perimeter) if up else np.mod(s[mi] - point[mo], perimeter)
+        beyond = dist > np.abs(mr)
+        best = np.full(len(s), np.inf)
+        np.minimum.at(best, mi[beyond], dist[beyond])
+        use = att & ~ok_own & np.isfinite(best)
+        s_hint[use] = np.mod(s[use] + (best[use] if up else -best[use]), perimeter)
+        ok_hint[use] = True
+
+
+def hint_sides(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int64], ot: NDArray[np.int64],
+               heard: Announcements) -> NDArray[np.float64]:
+    """(M,) per listener +1 / -1 when the nearest point its neighbours ``ot`` announced or hinted lies
+    counter-clockwise / clockwise of it (travelling the way it was announced), 0 when it heard none."""
+    n = len(s)
+    d_ccw, d_cw = np.full(n, np.inf), np.full(n, np.inf)
+    m = (heard.ok_ccw | heard.hint_ok_ccw)[ot]
+    np.minimum.at(d_ccw, me[m], np.mod(np.where(heard.ok_ccw, heard.s_ccw, heard.hint_ccw)[ot[m]] - s[me[m]], perimeter))
+    m = (heard.ok_cw | heard.hint_ok_cw)[ot]
+    np.minimum.at(d_cw, me[m], np.mod(s[me[m]] - np.where(heard.ok_cw, heard.s_cw, heard.hint_cw)[ot[m]], perimeter))
+    return np.where(np.isinf(d_ccw) & np.isinf(d_cw), 0.0, np.where(d_ccw <= d_cw, 1.0, -1.0))
 
 
 def point_values(hull: Hull, s: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -237,6 +298,6 @@ def kept_offsets(s: NDArray[np.float64], perimeter: float, kept: KeptPoints, t_s
     before ``t_s``, it is taken with nothing free beyond in view, or it is not on the robot's ``side``
     (:func:`relayed_offsets`)."""
     rows = np.flatnonzero(kept.ok & (t_s - kept.heard_s < keep_s - KEEP_EPS_S))
-    as_heard = Announcements(np.where(kept.up, kept.s, 0.0), np.where(kept.up, 0.0, kept.s),
-                             kept.ok & kept.up, kept.ok & ~kept.up)
+    as_heard = Announcements.verified(np.where(kept.up, kept.s, 0.0), np.where(kept.up, 0.0, kept.s),
+                                      kept.ok & kept.up, kept.ok & ~kept.up)
     return relayed_offsets(s, perimeter, rows, rows, as_heard, bm, lo, hi, True, side)

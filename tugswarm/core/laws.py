@@ -112,8 +112,8 @@ def velocity_of_one(
     """The free robot ``own``'s (2,) velocity under ``law``: its :class:`OneRobotLaw` form if it has one,
     else its batch with ``own`` as row 0 (never attached) and ``neighbours_attached`` (None = none).
 
-    ``announcements``: per neighbour what it announced (the ``capture`` law's relay: a ``(ccw, cw)`` pair
-    of arc coordinates or None), handed to a law whose ``hears_announcements`` is true (its one-robot form
+    ``announcements``: per neighbour what it announced (the ``capture`` law's relay: ``(ccw, cw, hint_ccw,
+    hint_cw)`` arc coordinates, each None when not announced), handed to a law whose ``hears_announcements`` is true (its one-robot form
     takes them as ``announcements=``); other laws never see them."""
     nbrs, attached_n = _neighbour_arrays(neighbours, neighbours_attached)
     one = getattr(law, "velocity_of_one", None)

@@ -172,14 +172,24 @@ class TugState:
     verifies from its own view, announced while it is attached; None: nothing announced."""
     relay_cw_m: float | None = None
     """The same, clockwise of this tug."""
+    hint_ccw_m: float | None = None
+    """The relay's gap hint (docs/capture.md §2 L *Hints*): when this attached tug verifies no free point
+    counter-clockwise of it (``relay_ccw_m`` None), the arc coordinate [m] of the nearest one that an attached
+    neighbour beyond it announced or hinted on that side; None: no hint."""
+    hint_cw_m: float | None = None
+    """The same, clockwise of this tug."""
 
     def __post_init__(self) -> None:
         check_tug_id("tug_id", self.tug_id)
         object.__setattr__(self, "phase", Phase(self.phase))
-        for name in ("relay_ccw_m", "relay_cw_m"):
+        for name in ("relay_ccw_m", "relay_cw_m", "hint_ccw_m", "hint_cw_m"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and 0.0 <= value <= MAX_ABS_POSITION_M):
                 raise ValueError(f"{name}: must be None or a finite arc coordinate in [0, {MAX_ABS_POSITION_M:g}] m, got {value!r}")
+        for side in ("ccw", "cw"):
+            if getattr(self, f"relay_{side}_m") is not None and getattr(self, f"hint_{side}_m") is not None:
+                raise ValueError(f"hint_{side}_m: must be None when relay_{side}_m is set (a hint stands in for a "
+                                 f"verified point), got {getattr(self, f'hint_{side}_m')!r}")
         # Fast path for the common case (every neighbour, every tick); the named checks below only
         # run to say what is wrong. NaN fails every comparison, so it takes the slow path too.
         if not (_fast_ok(self.t, self.yaw_rad, self.x_m, self.y_m, self.vx_mps, self.vy_mps,

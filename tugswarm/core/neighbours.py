@@ -113,7 +113,7 @@ class Neighbour:
         self.phase: WirePhase = msg.phase
         self.attached: bool = msg.attached
         self.yaw_rad: float = msg.yaw_rad
-        self.relay: tuple[float | None, float | None] = (msg.relay_ccw_m, msg.relay_cw_m)
+        self.relay: tuple[float | None, ...] = (msg.relay_ccw_m, msg.relay_cw_m, msg.hint_ccw_m, msg.hint_cw_m)
 
     def stale(self, t: float, timeout_s: float) -> bool:
         return (not self.alive) or t - self.track.t > timeout_s
@@ -219,13 +219,13 @@ class NeighbourTable:
         e = self._by_id[tug_id]
         return e.attached or e.acknowledged
 
-    def announcement(self, tug_id: str, t: float) -> tuple[float | None, float | None]:
-        """What the neighbour's last state announced (the capture law's relay: free landing points as arc
-        coordinates, ``(ccw, cw)``), ``(None, None)`` once its track is stale: an announcement is only as
+    def announcement(self, tug_id: str, t: float) -> tuple[float | None, ...]:
+        """What the neighbour's last state announced (the capture law's relay: free landing points and gap
+        hints as arc coordinates, ``(ccw, cw, hint_ccw, hint_cw)``), all None once its track is stale: an announcement is only as
         good as the state it came with, and an acknowledged silent tug is an obstacle, not a witness. Only
         an attached tug's state counts (only an attached tug announces; a free one's view moves with it)."""
         e = self._by_id[tug_id]
-        return (None, None) if e.stale(t, self.params.timeout_s) or not e.attached else e.relay
+        return (None,) * 4 if e.stale(t, self.params.timeout_s) or not e.attached else e.relay
 
     def field_positions(self, t: float, own_position: np.ndarray, range_m: float) -> tuple[list[str], np.ndarray]:
         """World positions of the neighbours the field must see: the paper's sensing model.

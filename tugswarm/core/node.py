@@ -120,7 +120,7 @@ class TugCore:
         self._t = -math.inf
         self._logs: list[LogRecord] = []  # noted between ticks, emitted on the next one
         self._last_yaw: float | None = None  # ENU yaw of the last setpoint sent
-        self._view: tuple[BargeEstimate, np.ndarray, np.ndarray] | None = None  # this tick's barge, neighbours, flags
+        self._view: tuple[BargeEstimate, np.ndarray, np.ndarray, list | None] | None = None  # barge, neighbours, flags, heard
         self._relay = bool(getattr(self.law, "hears_announcements", False))  # the capture law's relay
         self._relay_kept: Any = None  # the relayed point the law steered by at the last tick (relay_keep)
 
@@ -276,7 +276,7 @@ class TugCore:
             heard = [self.neighbours.announcement(i, t) for i in ids] if self._relay else None
             self.control = compute(own, barge, positions, self.hull, self.field, self.law, self.control_params, attached,
                                    heard, self._relay_kept, t)
-            self._view = (barge, positions, attached)
+            self._view = (barge, positions, attached, heard)
         self._relay_kept = None if self.control is None else self.control.relay_kept
         link_ok = self._hb is not None and t - self._hb.t <= self.config.timeouts.link_s
         conditions = assess(self, t, own, link_ok)
@@ -401,15 +401,16 @@ class TugCore:
             out += self._request_arm(t, False)
         return out
 
-    def _announcement(self) -> tuple[float | None, float | None]:
+    def _announcement(self) -> tuple[float | None, float | None, float | None, float | None]:
         """The relay's announcement for the own state (docs/capture.md §2 L): while attached, the free landing
-        points beside the tug that it verifies from its own view (this tick's neighbours), as arc coordinates."""
+        points beside the tug that it verifies from its own view (this tick's neighbours), as arc coordinates,
+        and on a side with none the gap hint passed on from what those neighbours announced."""
         ctl, view = self.control, self._view
         if not (self._relay and self.phase is Phase.ATTACHED and ctl is not None and ctl.valid and view is not None):
-            return None, None
-        barge, positions, attached = view
+            return None, None, None, None
+        barge, positions, attached, heard = view
         r_n = body_frame(positions, barge) if len(positions) else np.zeros((0, 2))
-        return self.law.announcement_of_one(ctl.body_position_m, r_n, attached, self.hull, self.field)
+        return self.law.announcement_of_one(ctl.body_position_m, r_n, attached, self.hull, self.field, heard)
 
     def _publish(self, t: float, own, changed: bool) -> list[Command]:  # noqa: ANN001
         out: list[Command] = []
@@ -419,13 +420,13 @@ class TugCore:
             (x, y), (vx, vy) = own.position_m.tolist(), own.velocity_mps.tolist()  # Python floats, as the wire wants
             (cxx, cxy), (_, cyy) = own.position_cov_m2.tolist()
             if all(map(math.isfinite, (x, y, vx, vy, cxx, cxy, cyy, own.yaw_rad))):
-                relay_ccw, relay_cw = self._announcement()
+                relay_ccw, relay_cw, hint_ccw, hint_cw = self._announcement()
                 self._seq["state"] = (self._seq["state"] + 1) % 2**32
                 out.append(Publish(kind=PublishKind.STATE, message=TugState(
                     tug_id=self.tug_id, seq=self._seq["state"], t=t, x_m=x, y_m=y, vx_mps=vx, vy_mps=vy,
                     cov_xx_m2=cxx, cov_xy_m2=cxy, cov_yy_m2=cyy,
                     yaw_rad=float(own.yaw_rad), phase=WirePhase[self.phase.name], attached=self.phase is Phase.ATTACHED,
-                    relay_ccw_m=relay_ccw, relay_cw_m=relay_cw,
+                    relay_ccw_m=relay_ccw, relay_cw_m=relay_cw, hint_ccw_m=hint_ccw, hint_cw_m=hint_cw,
                 )))
         due, self._next["status"] = _due(t, self._next["status"], 1.0 / rates.status_hz)
         if due or changed:

@@ -308,7 +308,7 @@ def simulate(
         groups = np.repeat(np.arange(ta, dtype=np.int64), n) if ta > 1 else None
         rows = (idx[:, None] * n + np.arange(n)[None, :]).reshape(-1)
         if announce is not None and (step - 1) % period == 0:  # from this step's state, heard later
-            made = announce(flat, sub_att.reshape(-1), hull, params, groups)
+            made = announce(flat, sub_att.reshape(-1), hull, params, groups, None if heard is None else heard.take(rows))
             if made is None:
                 announce = None  # the law does not announce (the capture law without its relay)
             else:
