@@ -16,13 +16,12 @@ from pathlib import Path
 from tugswarm.config import load_config
 from tugswarm.study import _table
 
-LABELS = {"capture-norelay": "capture, relay off (50ff1f1)",
-          "capture-relay": "relay (875ee4e)", "capture-relay-own-side": "relay+own-side (a86035c)",
-          "capture-relay-keep": "relay+keep (b5900cb)", "capture-relay-keep-funnel2": "relay+keep+funnel2 (b5900cb)",
-          "capture-pick-keep1": "capture, keep 1.0 s (5f30eff)", "capture-pick-keep2": "capture, keep 2.0 s (184b99a)"}
-"""Row files of the capture law run with options (file tag -> the name shown). ``capture`` is the default law
-(session 7: relay, kept point 1.25 s, value pick, funnel 2.0); the relay rows before session 7 are the relay
-of their commits (nearest pick, funnel 0.5 unless named, kept point 1.0 s), see each row's meta."""
+LABELS = {"capture-norelay": "capture, relay off (50ff1f1)", "capture-s7": "capture, session 7 (184b99a)"}
+"""Row files of the capture law run with options or at an earlier commit (file tag -> the name shown).
+``capture`` is the default law (session 8: relay, kept point 1.25 s, value pick, funnel 2.0, sweep memory and
+gap hints); ``capture-s7`` the default of session 7 (without the last two); ``capture-norelay`` the default
+before session 7. The relay rows of sessions 5-7 (875ee4e, a86035c, b5900cb, the memory at 1.0 s and 2.0 s)
+are in ``older-laws/``, see each row's meta."""
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 

@@ -46,7 +46,10 @@ landing points beside them that they verify; a blocked robot that verifies no fr
 announced point of a neighbour in range that its own view does not show taken, instead of searching blind:
 the one of highest ``|rbar|`` when it beats the nearest one by 10 % (:attr:`CaptureLaw.relay_pick`), and keeps
 it from step to step (:attr:`CaptureLaw.relay_keep`). Announcements are heard late (a past step's in the
-study, a neighbour's last tug state in the daemon). All on by default since session 7.
+study, a neighbour's last tug state in the daemon). All on by default since session 7. Since session 8 an
+attached robot that verifies no point on a side passes on a *gap hint* from the attached neighbour beyond it
+(:attr:`CaptureLaw.gap_hints`), and a blind robot in the lane sweeps towards the nearer hint it hears, else
+the way its last relayed point or hint lay (:attr:`CaptureLaw.sweep_memory`), else by its parity.
 
 Decentralised: robot ``i`` uses its own position and the positions (and attached flags, when known;
 without them attached robots still block, by their clearance) of the robots within ``neighbour_range``,
