@@ -53,7 +53,9 @@ the way its last relayed point or hint lay (:attr:`CaptureLaw.sweep_memory`), el
 
 Decentralised: robot ``i`` uses its own position and the positions (and attached flags, when known;
 without them attached robots still block, by their clearance) of the robots within ``neighbour_range``,
-and what those robots announced;
+and what those robots announced (their own verified points, and gap hints they pass on from their own
+neighbours: information travels neighbour to neighbour, never through a central node, and a hint only
+picks a sweep side, never a landing point);
 ties in the order are broken by index, and the robot number's parity sets the sweep direction. A robot's
 number is its row within its group, except that :attr:`CaptureLaw.own_index` numbers row 0: the daemon
 evaluates its own tug as row 0 and builds its law with ``own_index`` = the tug's index in the fleet config's
@@ -462,7 +464,7 @@ class CaptureLaw:
     def steer_of_one(self, own: NDArray[np.float64], neighbours: NDArray[np.float64],
                      neighbours_attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
                      announcements: Any = None, kept: tuple[float, bool, float, float] | None = None,
-                     t_s: float = 0.0) -> tuple[NDArray[np.float64], tuple[float, bool, float] | None]:
+                     t_s: float = 0.0) -> tuple[NDArray[np.float64], tuple[float, bool, float, float] | None]:
         """:meth:`velocity_of_one` with the relayed point kept between steps (:attr:`relay_keep`): row 0 of
         :meth:`steer`; ``kept`` is ``(s, up, heard_s, sweep)`` or None, as returned the step before."""
         u, kept_now = capture_steer_of_one(self, own, neighbours, neighbours_attached, hull, params,

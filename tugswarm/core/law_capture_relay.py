@@ -6,7 +6,11 @@ hull beside it; with the relay (:attr:`CaptureLaw.relay <tugswarm.core.law_captu
 *announces* the nearest free landing point on each side of itself that it verifies from its own view
 (:func:`announce`), and a free robot with no verified end of its own takes, instead of its blind choice,
 the nearest point announced by a neighbour within its range that is not blocked in its own view
-(:func:`relayed_offsets`). One hop: an announcement is the announcer's own observation, never forwarded.
+(:func:`relayed_offsets`). One hop: an announced point is the announcer's own observation, never forwarded.
+The exception is the gap hint (:attr:`CaptureLaw.gap_hints <tugswarm.core.law_capture.CaptureLaw.gap_hints>`,
+:func:`chain_hints`): on a side where it verifies nothing, an attached robot passes on the nearest point an
+attached neighbour beyond it announced or hinted, so a chain tells its far gaps hop by hop; a listener only
+chooses its sweep side by the hints (:func:`hint_sides`), it never lands on one.
 An announced point the listener sees taken meanwhile (announcements are a state period old) is moved on,
 in the direction it was announced, past the blocked arcs the listener sees (:attr:`CaptureLaw.relay_hop
 <tugswarm.core.law_capture.CaptureLaw.relay_hop>`; without it the point is dropped).
