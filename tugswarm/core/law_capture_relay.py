@@ -99,6 +99,13 @@ class Announcements(_RobotRows):
         return Announcements(np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool),
                              np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
 
+    def known(self, up: bool) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Per robot the point it announced on the counter-clockwise (``up``) or clockwise side, verified or
+        else hinted, and whether there is one."""
+        if up:
+            return np.where(self.ok_ccw, self.s_ccw, self.hint_ccw), self.ok_ccw | self.hint_ok_ccw
+        return np.where(self.ok_cw, self.s_cw, self.hint_cw), self.ok_cw | self.hint_ok_cw
+
     @staticmethod
     def verified(s_ccw: NDArray[np.float64], s_cw: NDArray[np.float64], ok_ccw: NDArray[np.bool_],
                  ok_cw: NDArray[np.bool_]) -> "Announcements":
@@ -182,8 +189,7 @@ def chain_hints(out: Announcements, s: NDArray[np.float64], perimeter: float, at
     beyond itself, so a hint only ever moves away from its source and never circles back."""
     for up, s_own, ok_own, s_hint, ok_hint in ((True, out.s_ccw, out.ok_ccw, out.hint_ccw, out.hint_ok_ccw),
                                               (False, out.s_cw, out.ok_cw, out.hint_cw, out.hint_ok_cw)):
-        point = np.where(heard.ok_ccw, heard.s_ccw, heard.hint_ccw) if up else np.where(heard.ok_cw, heard.s_cw, heard.hint_cw)
-        known = (heard.ok_ccw | heard.hint_ok_ccw) if up else (heard.ok_cw | heard.hint_ok_cw)
+        point, known = heard.known(up)
         side = (rel > 0.0) if up else (rel < 0.0)
         m = side & known[bo]
         mi, mo, mr = bm[m], bo[m], rel[m]
@@ -202,10 +208,12 @@ def hint_sides(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int64], 
     counter-clockwise / clockwise of it (travelling the way it was announced), 0 when it heard none."""
     n = len(s)
     d_ccw, d_cw = np.full(n, np.inf), np.full(n, np.inf)
-    m = (heard.ok_ccw | heard.hint_ok_ccw)[ot]
-    np.minimum.at(d_ccw, me[m], np.mod(np.where(heard.ok_ccw, heard.s_ccw, heard.hint_ccw)[ot[m]] - s[me[m]], perimeter))
-    m = (heard.ok_cw | heard.hint_ok_cw)[ot]
-    np.minimum.at(d_cw, me[m], np.mod(s[me[m]] - np.where(heard.ok_cw, heard.s_cw, heard.hint_cw)[ot[m]], perimeter))
+    point, known = heard.known(True)
+    m = known[ot]
+    np.minimum.at(d_ccw, me[m], np.mod(point[ot[m]] - s[me[m]], perimeter))
+    point, known = heard.known(False)
+    m = known[ot]
+    np.minimum.at(d_cw, me[m], np.mod(s[me[m]] - point[ot[m]], perimeter))
     return np.where(np.isinf(d_ccw) & np.isinf(d_cw), 0.0, np.where(d_ccw <= d_cw, 1.0, -1.0))
 
 
