@@ -320,7 +320,7 @@ def capture_announcement_of_one(law: CaptureLaw, own: Any, neighbours: Any, neig
                 point = _heard_point(said, side)
                 if point is None or not (rel > 0.0 if up else rel < 0.0):
                     continue
-                dist = (point - s0) % perimeter if up else (s0 - point) % perimeter
+                dist = _travelled(s0, point, perimeter, up)
                 if dist > abs(rel):
                     best = min(best, dist)
             if math.isfinite(best):
@@ -336,16 +336,22 @@ def _heard_point(said: tuple[float | None, ...], side: int) -> float | None:
 
 def _hint_side(s0: float, perimeter: float, heard: list[tuple[float | None, ...]]) -> float:
     """``law_capture_relay.hint_sides`` for one robot: +1 / -1 / 0."""
-    d_ccw = d_cw = math.inf
+    dist = [math.inf, math.inf]  # counter-clockwise, clockwise
     for said in heard:
-        ccw, cw = _heard_point(said, 0), _heard_point(said, 1)
-        if ccw is not None:
-            d_ccw = min(d_ccw, (ccw - s0) % perimeter)
-        if cw is not None:
-            d_cw = min(d_cw, (s0 - cw) % perimeter)
+        for side in (0, 1):
+            point = _heard_point(said, side)
+            if point is not None:
+                dist[side] = min(dist[side], _travelled(s0, point, perimeter, side == 0))
+    d_ccw, d_cw = dist
     if math.isinf(d_ccw) and math.isinf(d_cw):
         return 0.0
     return 1.0 if d_ccw <= d_cw else -1.0
+
+
+def _travelled(s_from: float, point: float, perimeter: float, up: bool) -> float:
+    """``law_capture_relay._travelled`` on floats: the arc [m] from ``s_from`` to ``point`` going
+    counter-clockwise (``up``) or clockwise."""
+    return (point - s_from) % perimeter if up else (s_from - point) % perimeter
 
 
 def _relayed(s0: float, perimeter: float, heard: list[tuple[float | None, float | None]],

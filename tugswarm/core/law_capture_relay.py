@@ -193,7 +193,7 @@ def chain_hints(out: Announcements, s: NDArray[np.float64], perimeter: float, at
         side = (rel > 0.0) if up else (rel < 0.0)
         m = side & known[bo]
         mi, mo, mr = bm[m], bo[m], rel[m]
-        dist = np.mod(point[mo] - s[mi], perimeter) if up else np.mod(s[mi] - point[mo], perimeter)
+        dist = _travelled(s[mi], point[mo], perimeter, up)
         beyond = dist > np.abs(mr)
         best = np.full(len(s), np.inf)
         np.minimum.at(best, mi[beyond], dist[beyond])
@@ -206,15 +206,17 @@ def hint_sides(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int64], 
                heard: Announcements) -> NDArray[np.float64]:
     """(M,) per listener +1 / -1 when the nearest point its neighbours ``ot`` announced or hinted lies
     counter-clockwise / clockwise of it (travelling the way it was announced), 0 when it heard none."""
-    n = len(s)
-    d_ccw, d_cw = np.full(n, np.inf), np.full(n, np.inf)
-    point, known = heard.known(True)
-    m = known[ot]
-    np.minimum.at(d_ccw, me[m], np.mod(point[ot[m]] - s[me[m]], perimeter))
-    point, known = heard.known(False)
-    m = known[ot]
-    np.minimum.at(d_cw, me[m], np.mod(s[me[m]] - point[ot[m]], perimeter))
+    d_ccw, d_cw = np.full(len(s), np.inf), np.full(len(s), np.inf)
+    for up, dist in ((True, d_ccw), (False, d_cw)):
+        point, known = heard.known(up)
+        m = known[ot]
+        np.minimum.at(dist, me[m], _travelled(s[me[m]], point[ot[m]], perimeter, up))
     return np.where(np.isinf(d_ccw) & np.isinf(d_cw), 0.0, np.where(d_ccw <= d_cw, 1.0, -1.0))
+
+
+def _travelled(s_from: NDArray[np.float64], point: NDArray[np.float64], perimeter: float, up: bool) -> NDArray[np.float64]:
+    """The arc [m] from ``s_from`` to ``point`` going counter-clockwise (``up``) or clockwise, in ``[0, perimeter)``."""
+    return np.mod(point - s_from, perimeter) if up else np.mod(s_from - point, perimeter)
 
 
 def point_values(hull: Hull, s: NDArray[np.float64]) -> NDArray[np.float64]:
