@@ -70,6 +70,8 @@ class ScriptedVehicle:
     """None: no attachment sensor; True/False: what TS_ATTACH reports."""
     target: tuple[float, float, float | None, float] | None = None
     """(vel_east, vel_north, yaw_ned or None, t received)."""
+    moored: bool = False
+    """Stays where it is whatever it is told (a test of the core's memory, which the tug's motion would blur)."""
     vx: float = 0.0
     vy: float = 0.0
     received: list[Any] = field(default_factory=list)
@@ -134,7 +136,7 @@ class ScriptedVehicle:
     def step(self, t: float, dt: float) -> None:
         """Move: follow the velocity target's heading at its speed (GUIDED, armed, < 3 s old), else stop."""
         fresh = self.target is not None and t - self.target[3] <= 3.0
-        if self.mode != vh.RoverMode.GUIDED or not self.armed or not fresh:
+        if self.mode != vh.RoverMode.GUIDED or not self.armed or not fresh or self.moored:
             self.vx = self.vy = 0.0
             return
         assert self.target is not None

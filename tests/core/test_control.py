@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tugswarm.core.control import (ControlParams, body_frame, boat_command, compute, delivered_approach_limit, docking_limit,
-                                    field_velocity, law_velocity, limit_turn_near_hull)
+from tugswarm.core.control import (ControlParams, body_frame, boat_command, compute, delivered_approach_limit,
+                                    delivered_spacing_limit, docking_limit, field_velocity, law_velocity, limit_turn_near_hull)
 from tugswarm.core.estimator import BargeEstimate, OwnEstimate
 from tugswarm.core.field import potential
 from tugswarm.core.geometry import Hull
@@ -395,3 +395,93 @@ def test_the_push_never_exceeds_vmax() -> None:
     assert out.valid and out.speed_mps == pytest.approx(0.03)
     with pytest.raises(ValueError, match="contact_push_clearance_m"):
         ControlParams(vmax_mps=0.3, contact_push_clearance_m=-0.01)
+
+
+def test_a_law_velocity_far_above_vmax_keeps_its_direction_through_the_docking_cap() -> None:
+    # the capture law's nominal is its gain x the distance: tens of m/s far off the hull. The docking cap cuts
+    # only the normal part, so it is applied after the speed limit; before, it left the part along the hull
+    # whole and the tugs of configs/fig8-boats.toml set off nearly sideways (-2.81 rad instead of -1.64)
+    law = make_law("capture")
+    p = np.array([2.5, 6.0])
+    u, _ = law_velocity(law, p, np.zeros((0, 2)), HULL, FIELD)
+    assert math.hypot(*u) > 30 * PARAMS.vmax_mps
+    cut_first = docking_limit(u, p, HULL, FIELD.robot_radius, PARAMS)
+    assert abs(math.atan2(cut_first[1], cut_first[0]) - math.atan2(u[1], u[0])) > 0.3  # what the old order did
+    v, _, _ = field_velocity(p, np.zeros((0, 2)), _barge(), HULL, FIELD, law, PARAMS)
+    assert math.hypot(*v) == pytest.approx(PARAMS.vmax_mps)
+    assert math.atan2(v[1], v[0]) == pytest.approx(math.atan2(u[1], u[0]), abs=1e-9)
+
+
+SPACING = ControlParams(vmax_mps=0.3, approach_decel_mps2=0.025, spacing_tolerance_m=0.05)
+REACH = 2 * FIELD.robot_radius + FIELD.dmin - 0.05  # centre distance at the spacing floor
+
+
+@pytest.mark.parametrize("gap_above_floor", [0.0, 0.01, 0.1, 0.4])
+def test_a_tug_heading_for_a_neighbour_can_still_stop_at_the_spacing_floor(gap_above_floor: float) -> None:
+    ahead = np.array([[REACH + gap_above_floor, 0.0]])
+    got = delivered_spacing_limit(0.3, 0.0, _moving(0.0, 0.0, 0.0), ahead, FIELD, SPACING)
+    assert got == pytest.approx(min(0.3, math.sqrt(2 * 0.025 * gap_above_floor)), abs=1e-12)
+
+
+def test_a_tug_whose_heading_passes_a_neighbour_with_the_floor_to_spare_keeps_its_speed() -> None:
+    own = _moving(0.0, 0.0, 0.0)
+    assert delivered_spacing_limit(0.3, 0.0, own, np.array([[0.8, REACH + 0.01]]), FIELD, SPACING) == 0.3
+    assert delivered_spacing_limit(0.3, 0.0, own, np.array([[-REACH, 0.0]]), FIELD, SPACING) == 0.3  # behind
+    grazing = np.array([[0.8, REACH - 0.01]])
+    distance = math.hypot(*grazing[0])
+    want = math.sqrt(2 * 0.025 * (distance - REACH)) * distance / 0.8  # its closing speed is the capped one
+    assert delivered_spacing_limit(0.3, 0.0, own, grazing, FIELD, SPACING) == pytest.approx(want)
+
+
+def test_a_turn_that_sweeps_across_a_neighbour_counts_it_head_on() -> None:
+    # neither the current heading (east) nor the commanded one (north) passes the neighbour at 45 deg within
+    # the floor, but the boat turning between them heads straight at it on the way
+    neighbour = np.array([[math.cos(math.pi / 4), math.sin(math.pi / 4)]])
+    own = _moving(0.0, 0.0, 0.0)
+    assert delivered_spacing_limit(0.3, 0.0, own, neighbour, FIELD, SPACING) == 0.3
+    turning = delivered_spacing_limit(0.3, math.pi / 2, own, neighbour, FIELD, SPACING)
+    assert turning == pytest.approx(math.sqrt(2 * 0.025 * (1.0 - REACH)))
+    assert delivered_spacing_limit(0.3, -math.pi / 2, own, neighbour, FIELD, SPACING) == 0.3  # turning away
+
+
+def test_a_lagging_speed_loop_takes_its_share_of_the_spacing_cap() -> None:
+    ahead = np.array([[REACH + 0.2, 0.0]])
+    cap = math.sqrt(2 * 0.025 * 0.2)
+    lagging = _moving(0.0, 0.0, 0.0, v=(cap + 0.03, 0.0))
+    assert delivered_spacing_limit(0.3, 0.0, lagging, ahead, FIELD, SPACING) == pytest.approx(cap - 0.03)
+    assert delivered_spacing_limit(0.3, 0.0, _moving(0.0, 0.0, 0.0, v=(2 * cap, 0.0)), ahead, FIELD, SPACING) == 0.0
+
+
+def test_the_spacing_limit_can_be_switched_off_and_is_checked() -> None:
+    ahead = np.array([[REACH, 0.0]])
+    off = ControlParams(vmax_mps=0.3, spacing_tolerance_m=None)
+    assert delivered_spacing_limit(0.3, 0.0, _moving(0.0, 0.0, 0.0), ahead, FIELD, off) == 0.3
+    for bad in (-0.01, math.nan):
+        with pytest.raises(ValueError, match="spacing_tolerance_m"):
+            ControlParams(vmax_mps=0.3, spacing_tolerance_m=bad)
+
+
+class _SteadyLaw:
+    """A law that asks for one velocity whatever it sees (so the test is about the boat, not a law)."""
+
+    name = "steady"
+
+    def __init__(self, u: tuple[float, float]) -> None:
+        self.u = np.array(u)
+
+    def steer_of_one(self, own, nbrs, attached, hull, params, announcements, kept, t_s):  # noqa: ANN001, ANN201
+        return self.u, None
+
+
+def test_compute_slows_a_tug_whose_heading_closes_on_a_neighbour_the_field_steers_past() -> None:
+    # the field points south; the tug still heads 40 deg east of it, where a neighbour lies 0.1 m beyond the
+    # floor: the boat mapping alone moves it at 0.3 cos(0.7) along that heading, into the neighbour
+    law = _SteadyLaw((0.0, -0.3))
+    yaw = -math.pi / 2 + 0.7
+    own = _moving(-1.0, 3.0, yaw)
+    neighbour = (own.position_m + (REACH + 0.1) * np.array([math.cos(yaw), math.sin(yaw)]))[None, :]
+    free = compute(own, _barge(), neighbour, HULL, FIELD, law, ControlParams(vmax_mps=0.3, spacing_tolerance_m=None))
+    assert free.speed_mps == pytest.approx(0.3 * math.cos(0.7))
+    held = compute(own, _barge(), neighbour, HULL, FIELD, law, SPACING)
+    assert held.speed_mps == pytest.approx(math.sqrt(2 * 0.025 * 0.1))
+    assert held.yaw_rad == free.yaw_rad == pytest.approx(-math.pi / 2)

@@ -117,7 +117,8 @@ def test_a_free_tug_steers_by_an_announcement_it_hears_with_a_neighbour_state() 
 def test_a_free_tug_keeps_the_heard_point_through_its_ticks_until_it_goes_stale() -> None:
     # relay_keep: the point heard with a neighbour's state is kept in TugCore from tick to tick (the control
     # output's relay_kept, fed to the next compute), so the tug keeps heading for it after the teller falls
-    # silent, for relay_keep_s (1 s), and not longer; without relay_keep it turns back at once
+    # silent, for relay_keep_s (1 s), and not longer; without relay_keep it turns back at once. The tug is
+    # moored: descending, it would see other ends, and the test is about what the core keeps
     chain = _chain()
     pts = np.array([(x, y) for _, x, y in chain])
     law = CaptureLaw(relay=True)
@@ -135,7 +136,7 @@ def test_a_free_tug_keeps_the_heard_point_through_its_ticks_until_it_goes_stale(
     kept_at: dict[float, object] = {}
     for keep in (False, True):
         cfg = make_config(controller__law="capture", controller__law_options={"relay": True, "relay_keep": keep})
-        loop = Loop(TugCore(cfg, "tug1"), ScriptedVehicle(cfg, *own, yaw=-math.pi / 2), extra=extra)
+        loop = Loop(TugCore(cfg, "tug1"), ScriptedVehicle(cfg, *own, yaw=-math.pi / 2, moored=True), extra=extra)
         loop.start()
         for until in (0.25, 0.8, 1.6):
             loop.run(until - loop.t + 1e-9)

@@ -14,7 +14,10 @@ The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b`
    drifting or towed barge is not, and without the feed-forward the field would chase it with a
    lag proportional to its speed (the field is a position law in the barge frame, so ``dr/dt = u``
    holds only if the tug also moves with the frame).
-4. Docking and speed limits. The approach speed towards the hull (the body-frame velocity's
+4. Docking and speed limits. The law's velocity is first scaled down to ``vmax`` (direction kept:
+   the cap below cuts only the normal component, and on a law velocity of tens of m/s, such as the
+   capture law's gain x distance far off the hull, it left the part along the hull whole and turned
+   the tugs sideways). The approach speed towards the hull (the body-frame velocity's
    component against the outward normal) is capped at ``sqrt(2 a e) + v_dock``, ``e`` the hull
    clearance: a boat is not an integrator, it needs room to stop (ArduPilot's speed loop is slewed
    by ATC_DECEL_MAX, the hull has momentum), and a law that commands full speed until contact makes
@@ -35,7 +38,9 @@ The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b`
      beyond 90 deg: a tug facing away turns first (on its skid-steer thrusters, at Rover's own
      turn-rate and lateral-acceleration limits, ATC_STR_RAT_MAX / ATC_TURN_MAX_G) instead of
      driving off along the wrong line or reversing. Since the field velocity is bounded by
-     ``vmax`` and ``s <= |v|``, the tug never moves faster than the field asks, in any direction.
+     ``vmax`` and ``s <= |v|``, the tug never moves faster than the field asks. It may move
+     *elsewhere*: along a heading off ``v`` its closing speed on a neighbour is ``s h . e``, up to
+     ``s`` where the field's own is ``v . e`` (8 limits it).
 
    The commanded velocity is ``s`` along ``psi_cmd``.
 6. Near the hull the boat, not the field, sets the last limits. Step 4 caps the *field's* normal
@@ -81,6 +86,20 @@ The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b`
    catches, along the hull's normal. Beside neighbours on the same edge that motion keeps the spacing;
    at a vertex it can close on a neighbour round the corner by up to 3 cm, below what the law itself
    would keep (the law is not asked).
+8. Beside a neighbour the boat, not the field, keeps the spacing. The laws keep their spacing for
+   robots that move as told; a boat moves along its heading, at ``v . h``, so its closing speed on a
+   neighbour the field steers past can be ``s`` where the field's is ``v . e`` or less (5), and the
+   speed loop and the hull's momentum carry it on after it is told to stop. In
+   ``configs/fig8-boats.toml`` with the capture law two tugs came to 0.000 m of disc clearance (against
+   a floor of 0.05 m): one crept past the other along its heading while it turned away, its turn held
+   to small steps at the hull (6). So the forward speed is cut until every neighbour whose disc the
+   heading's line, the commanded heading's, or the turn between them crosses with ``2 rho`` + the floor
+   ``dmin - spacing_tolerance`` (``controller.spacing_tolerance_m``) is closed on no faster than the boat
+   can still stop before the floor, ``sqrt(2 a (gap - floor))`` at the docking deceleration, less the
+   measured overshoot (`delivered_spacing_limit`). A tug passing a neighbour with the floor to spare is
+   not slowed; a tug inside the floor moves only along headings that open the gap, and turns in place
+   until it has one (a turn in place keeps the outline inside the disc). The neighbour is taken as still;
+   it limits itself the same way. The field is not changed: the laws' guarantees are for their robots.
 
 How it is put on the wire (``VelocitySetpoint``): Rover's velocity + yaw target (type_mask 2535)
 *reverses* (speed negated) whenever the north component ``vx`` is negative, whatever the frame
@@ -118,6 +137,7 @@ __all__ = [
     "docking_limit",
     "approach_cap_mps",
     "delivered_approach_limit",
+    "delivered_spacing_limit",
     "limit_turn_near_hull",
     "field_velocity",
     "contact_push",
@@ -157,6 +177,9 @@ class ControlParams:
     contact_push_undo_rate_per_s: float = 5.0
     """Once the disc overlaps the hull, an outward law velocity up to this x the overlap is the law undoing the
     overlap, not leaving (the capture law's gain is 3/s) [1/s]."""
+    spacing_tolerance_m: float | None = 0.05
+    """The boat's own motion closes on no neighbour below ``dmin`` minus this (the study's spacing floor;
+    module doc, 8) [m]; None = no limit."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.vmax_mps) and self.vmax_mps > 0):
@@ -176,6 +199,8 @@ class ControlParams:
             raise ValueError(f"contact_push_clearance_m: must be >= 0 or None, got {self.contact_push_clearance_m!r}")
         if not (math.isfinite(self.contact_push_undo_rate_per_s) and self.contact_push_undo_rate_per_s >= 0):
             raise ValueError(f"contact_push_undo_rate_per_s: must be >= 0, got {self.contact_push_undo_rate_per_s!r}")
+        if self.spacing_tolerance_m is not None and not (math.isfinite(self.spacing_tolerance_m) and self.spacing_tolerance_m >= 0):
+            raise ValueError(f"spacing_tolerance_m: must be >= 0 or None, got {self.spacing_tolerance_m!r}")
         if not (0 < self.contact_push_heading_tolerance_rad <= math.pi):
             raise ValueError(
                 f"contact_push_heading_tolerance_rad: must be in (0, pi], got {self.contact_push_heading_tolerance_rad!r}")
@@ -269,6 +294,12 @@ def _field_velocity(
     r_i = np.array(_body_points(own_position_m, barge)[0])
     r_n = np.array(_body_points(neighbours_m, barge)) if len(neighbours_m) else np.zeros((0, 2))
     u, phi, kept = law_steer(law, r_i, r_n, hull, field, neighbours_attached, neighbours_announcements, relay_kept, t_s)
+    law_speed = math.hypot(float(u[0]), float(u[1]))
+    if law_speed > params.vmax_mps:
+        # Saturated before the docking cap, which cuts only the normal part: on a law velocity far above vmax
+        # (the capture law's nominal is its gain x the distance, 30 m/s at 10 m) the cut left the part along
+        # the hull whole, and 11 m off the barge the tugs set off nearly sideways (-2.81 rad instead of -1.64).
+        u = u * (params.vmax_mps / law_speed)
     bp = hull.closest_boundary_point(r_i)
     ux, uy = docking_limit(u, r_i, hull, field.robot_radius, params, bp).tolist()
     c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
@@ -368,6 +399,45 @@ def delivered_approach_limit(
     return limited if limited >= _ZERO_SPEED_MPS else 0.0
 
 
+def delivered_spacing_limit(
+    speed_mps: float, yaw_cmd_rad: float, own: OwnEstimate, neighbours_m: np.ndarray, field: FieldParams,
+    params: ControlParams,
+) -> float:
+    """The forward speed, cut so that the boat, moving along its heading while it turns to ``yaw_cmd_rad``,
+    can still stop before any neighbour it heads for comes within the spacing floor ``dmin -
+    spacing_tolerance`` (module doc, 8).
+
+    A neighbour counts when the line of the current or of the commanded heading passes it within ``2 rho``
+    + the floor, or when the turn sweeps across it: a tug sliding past one keeps its speed. The closing
+    speed on it, at the steepest heading of the turn, is capped at ``sqrt(2 a (gap - floor))`` (``a`` the
+    docking deceleration), less what the tug's measured closing speed already exceeds that by (the speed
+    loop lagging). The neighbour is taken as still: it limits its own motion the same way.
+    """
+    if params.spacing_tolerance_m is None or params.approach_decel_mps2 is None or speed_mps <= 0.0 or not len(neighbours_m):
+        return speed_mps
+    floor = max(field.dmin - params.spacing_tolerance_m, 0.0)
+    reach = 2.0 * field.robot_radius + floor
+    (px, py), (vx, vy) = own.position_m.tolist(), own.velocity_mps.tolist()
+    turn = math.remainder(yaw_cmd_rad - own.yaw_rad, math.tau)
+    headings = [(math.cos(a), math.sin(a)) for a in (own.yaw_rad, yaw_cmd_rad)]
+    limited = speed_mps
+    for nx, ny in np.asarray(neighbours_m, dtype=float).tolist():
+        wx, wy = nx - px, ny - py
+        distance = math.hypot(wx, wy)
+        if distance <= 0.0:
+            continue
+        bearing = math.remainder(math.atan2(wy, wx) - own.yaw_rad, math.tau)
+        swept = 0.0 <= bearing * math.copysign(1.0, turn) <= abs(turn)  # the turn passes through the neighbour's bearing
+        threat = swept or any(wx * hx + wy * hy > 0.0 and abs(wx * hy - wy * hx) < reach for hx, hy in headings)
+        if not threat:
+            continue
+        closing = 1.0 if swept else max((wx * hx + wy * hy) / distance for hx, hy in headings)
+        cap = math.sqrt(2.0 * params.approach_decel_mps2 * max(distance - reach, 0.0))
+        overshoot_mps = max((vx * wx + vy * wy) / distance - cap, 0.0)
+        limited = min(limited, max(cap - overshoot_mps, 0.0) / closing)
+    return limited if limited >= _ZERO_SPEED_MPS else 0.0
+
+
 def limit_turn_near_hull(yaw_cmd_rad: float, current_yaw_rad: float, clearance_m: float, params: ControlParams) -> float:
     """The commanded heading, at most a clearance-dependent step from the current one (module doc, 6)."""
     step0 = params.hull_heading_step_rad
@@ -456,6 +526,7 @@ def compute(
     pushed = contact_push(u, bp, clearance, own, barge, params)
     speed, yaw = boat_command(v, own.yaw_rad, params) if pushed is None else pushed
     speed = delivered_approach_limit(speed, own, field.robot_radius, bp, clearance, barge, params)
+    speed = delivered_spacing_limit(speed, yaw, own, neighbours_m, field, params)
     if speed > 0.0:  # turning in place cannot touch the barge: the hull outline lies inside the disc
         yaw = limit_turn_near_hull(yaw, own.yaw_rad, clearance, params)
     cmd = np.array([speed * math.cos(yaw), speed * math.sin(yaw)])

@@ -87,7 +87,8 @@ class TugCore:
         identify = getattr(law, "for_robot", None)  # a law with per-robot identity (capture: its sweep parity)
         self.law = identify(config.tug_index(tug_id)) if identify is not None else law
         c = config.controller
-        self.control_params = ControlParams(vmax_mps=c.vmax_mps, heading_hold_speed_mps=c.heading_hold_speed_mps)
+        self.control_params = ControlParams(vmax_mps=c.vmax_mps, heading_hold_speed_mps=c.heading_hold_speed_mps,
+                                            spacing_tolerance_m=c.spacing_tolerance_m)
         est = estimator or EstimatorParams()
         self.own = OwnEstimator(est)
         self.barge = BargeEstimator(est)
