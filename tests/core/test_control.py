@@ -413,24 +413,41 @@ def test_a_law_velocity_far_above_vmax_keeps_its_direction_through_the_docking_c
 
 
 SPACING = ControlParams(vmax_mps=0.3, approach_decel_mps2=0.025, spacing_tolerance_m=0.05)
-REACH = 2 * FIELD.robot_radius + FIELD.dmin - 0.05  # centre distance at the spacing floor
+REACH = 2 * FIELD.robot_radius + FIELD.dmin - 0.05 / 2  # the centre distance it aims at: half the tolerance above the floor
+
+
+HOLDS = np.array([True])
 
 
 @pytest.mark.parametrize("gap_above_floor", [0.0, 0.01, 0.1, 0.4])
-def test_a_tug_heading_for_a_neighbour_can_still_stop_at_the_spacing_floor(gap_above_floor: float) -> None:
+def test_a_tug_heading_for_a_neighbour_can_still_stop_short_of_the_spacing_floor(gap_above_floor: float) -> None:
     ahead = np.array([[REACH + gap_above_floor, 0.0]])
-    got = delivered_spacing_limit(0.3, 0.0, _moving(0.0, 0.0, 0.0), ahead, FIELD, SPACING)
+    got = delivered_spacing_limit(0.3, 0.0, _moving(0.0, 0.0, 0.0), ahead, FIELD, SPACING, HOLDS)
     assert got == pytest.approx(min(0.3, math.sqrt(2 * 0.025 * gap_above_floor)), abs=1e-12)
+    # a free neighbour may be closing too: each takes half the room
+    free = delivered_spacing_limit(0.3, 0.0, _moving(0.0, 0.0, 0.0), ahead, FIELD, SPACING)
+    assert free == pytest.approx(min(0.3, math.sqrt(2 * 0.025 * gap_above_floor / 2)), abs=1e-12)
+
+
+def test_a_tug_too_close_may_dock_along_a_line_that_barely_closes_on_its_neighbour() -> None:
+    # 5 mm inside the distance kept beside a neighbour, heading (east) along a line that brings the two 3 mm closer
+    # at most (not more than _GRAZE_M, a tug docking beside one): not stopped; a line that closes by 2 cm is
+    distance = REACH - 0.005
+    own = _moving(0.0, 0.0, 0.0)
+    for closer, want in ((0.003, 0.05), (0.02, 0.0)):
+        perp = distance - closer
+        neighbour = np.array([[math.sqrt(distance**2 - perp**2), perp]])
+        assert delivered_spacing_limit(0.05, 0.0, own, neighbour, FIELD, SPACING, HOLDS) == want
 
 
 def test_a_tug_whose_heading_passes_a_neighbour_with_the_floor_to_spare_keeps_its_speed() -> None:
     own = _moving(0.0, 0.0, 0.0)
-    assert delivered_spacing_limit(0.3, 0.0, own, np.array([[0.8, REACH + 0.01]]), FIELD, SPACING) == 0.3
-    assert delivered_spacing_limit(0.3, 0.0, own, np.array([[-REACH, 0.0]]), FIELD, SPACING) == 0.3  # behind
+    assert delivered_spacing_limit(0.3, 0.0, own, np.array([[0.8, REACH + 0.01]]), FIELD, SPACING, HOLDS) == 0.3
+    assert delivered_spacing_limit(0.3, 0.0, own, np.array([[-REACH, 0.0]]), FIELD, SPACING, HOLDS) == 0.3  # behind
     grazing = np.array([[0.8, REACH - 0.01]])
     distance = math.hypot(*grazing[0])
     want = math.sqrt(2 * 0.025 * (distance - REACH)) * distance / 0.8  # its closing speed is the capped one
-    assert delivered_spacing_limit(0.3, 0.0, own, grazing, FIELD, SPACING) == pytest.approx(want)
+    assert delivered_spacing_limit(0.3, 0.0, own, grazing, FIELD, SPACING, HOLDS) == pytest.approx(want)
 
 
 def test_a_turn_that_sweeps_across_a_neighbour_counts_it_head_on() -> None:
@@ -438,18 +455,18 @@ def test_a_turn_that_sweeps_across_a_neighbour_counts_it_head_on() -> None:
     # the floor, but the boat turning between them heads straight at it on the way
     neighbour = np.array([[math.cos(math.pi / 4), math.sin(math.pi / 4)]])
     own = _moving(0.0, 0.0, 0.0)
-    assert delivered_spacing_limit(0.3, 0.0, own, neighbour, FIELD, SPACING) == 0.3
-    turning = delivered_spacing_limit(0.3, math.pi / 2, own, neighbour, FIELD, SPACING)
+    assert delivered_spacing_limit(0.3, 0.0, own, neighbour, FIELD, SPACING, HOLDS) == 0.3
+    turning = delivered_spacing_limit(0.3, math.pi / 2, own, neighbour, FIELD, SPACING, HOLDS)
     assert turning == pytest.approx(math.sqrt(2 * 0.025 * (1.0 - REACH)))
-    assert delivered_spacing_limit(0.3, -math.pi / 2, own, neighbour, FIELD, SPACING) == 0.3  # turning away
+    assert delivered_spacing_limit(0.3, -math.pi / 2, own, neighbour, FIELD, SPACING, HOLDS) == 0.3  # turning away
 
 
 def test_a_lagging_speed_loop_takes_its_share_of_the_spacing_cap() -> None:
     ahead = np.array([[REACH + 0.2, 0.0]])
     cap = math.sqrt(2 * 0.025 * 0.2)
     lagging = _moving(0.0, 0.0, 0.0, v=(cap + 0.03, 0.0))
-    assert delivered_spacing_limit(0.3, 0.0, lagging, ahead, FIELD, SPACING) == pytest.approx(cap - 0.03)
-    assert delivered_spacing_limit(0.3, 0.0, _moving(0.0, 0.0, 0.0, v=(2 * cap, 0.0)), ahead, FIELD, SPACING) == 0.0
+    assert delivered_spacing_limit(0.3, 0.0, lagging, ahead, FIELD, SPACING, HOLDS) == pytest.approx(cap - 0.03)
+    assert delivered_spacing_limit(0.3, 0.0, _moving(0.0, 0.0, 0.0, v=(2 * cap, 0.0)), ahead, FIELD, SPACING, HOLDS) == 0.0
 
 
 def test_the_spacing_limit_can_be_switched_off_and_is_checked() -> None:
@@ -480,8 +497,8 @@ def test_compute_slows_a_tug_whose_heading_closes_on_a_neighbour_the_field_steer
     yaw = -math.pi / 2 + 0.7
     own = _moving(-1.0, 3.0, yaw)
     neighbour = (own.position_m + (REACH + 0.1) * np.array([math.cos(yaw), math.sin(yaw)]))[None, :]
-    free = compute(own, _barge(), neighbour, HULL, FIELD, law, ControlParams(vmax_mps=0.3, spacing_tolerance_m=None))
+    free = compute(own, _barge(), neighbour, HULL, FIELD, law, ControlParams(vmax_mps=0.3, spacing_tolerance_m=None), HOLDS)
     assert free.speed_mps == pytest.approx(0.3 * math.cos(0.7))
-    held = compute(own, _barge(), neighbour, HULL, FIELD, law, SPACING)
+    held = compute(own, _barge(), neighbour, HULL, FIELD, law, SPACING, HOLDS)
     assert held.speed_mps == pytest.approx(math.sqrt(2 * 0.025 * 0.1))
     assert held.yaw_rad == free.yaw_rad == pytest.approx(-math.pi / 2)

@@ -93,13 +93,18 @@ The pipeline, for the own tug at world position ``p_i`` with the barge at ``p_b`
    ``configs/fig8-boats.toml`` with the capture law two tugs came to 0.000 m of disc clearance (against
    a floor of 0.05 m): one crept past the other along its heading while it turned away, its turn held
    to small steps at the hull (6). So the forward speed is cut until every neighbour whose disc the
-   heading's line, the commanded heading's, or the turn between them crosses with ``2 rho`` + the floor
-   ``dmin - spacing_tolerance`` (``controller.spacing_tolerance_m``) is closed on no faster than the boat
-   can still stop before the floor, ``sqrt(2 a (gap - floor))`` at the docking deceleration, less the
-   measured overshoot (`delivered_spacing_limit`). A tug passing a neighbour with the floor to spare is
-   not slowed; a tug inside the floor moves only along headings that open the gap, and turns in place
-   until it has one (a turn in place keeps the outline inside the disc). The neighbour is taken as still;
-   it limits itself the same way. The field is not changed: the laws' guarantees are for their robots.
+   heading's line, the commanded heading's, or the turn between them crosses within ``2 rho + g``,
+   ``g = dmin - spacing_tolerance / 2`` (``controller.spacing_tolerance_m``: half the tolerance above
+   the floor, the other half for the estimates' errors), is closed on no faster than the boat can still
+   stop at ``g``: ``sqrt(2 a w (gap - g))`` at the docking deceleration, ``w`` 1/2 beside a free
+   neighbour (it limits itself the same way) and 1 beside an attached one, less the measured overshoot
+   (`delivered_spacing_limit`). A tug passing a neighbour with that to spare is not slowed; a tug closer
+   than ``g`` moves only along headings that open the gap (or close it by 1 cm at most: docking beside a
+   neighbour), and turns in place until it has one (a turn in place keeps the outline inside the disc).
+   The field is not changed: the laws' guarantees are for their robots. What it cannot keep is what the
+   tug does not see: the SITL's GPS errors (2 cm white, a bias walking 2 mm/sqrt(s)) put true gaps up
+   to 6 cm from the estimated ones (configs/fig6-boats.toml: a tug docked 0.195 m from its neighbour,
+   against a floor of 0.20, where both cores saw 0.26).
 
 How it is put on the wire (``VelocitySetpoint``): Rover's velocity + yaw target (type_mask 2535)
 *reverses* (speed negated) whenever the north component ``vx`` is negative, whatever the frame
@@ -147,6 +152,8 @@ __all__ = [
 
 _ZERO_SPEED_MPS = 1e-4
 """Below this the speed is sent as zero: float32 on the wire gives a vector that small no reliable direction."""
+_GRAZE_M = 0.01
+"""A straight line that brings a tug at most this much closer to a neighbour is not limited (`delivered_spacing_limit`)."""
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -401,38 +408,45 @@ def delivered_approach_limit(
 
 def delivered_spacing_limit(
     speed_mps: float, yaw_cmd_rad: float, own: OwnEstimate, neighbours_m: np.ndarray, field: FieldParams,
-    params: ControlParams,
+    params: ControlParams, neighbours_attached: np.ndarray | None = None,
 ) -> float:
     """The forward speed, cut so that the boat, moving along its heading while it turns to ``yaw_cmd_rad``,
-    can still stop before any neighbour it heads for comes within the spacing floor ``dmin -
-    spacing_tolerance`` (module doc, 8).
+    can still stop before any neighbour it heads for comes within ``g = dmin - spacing_tolerance / 2`` of
+    disc clearance, half the tolerance above the spacing floor (module doc, 8).
 
-    A neighbour counts when the line of the current or of the commanded heading passes it within ``2 rho``
-    + the floor, or when the turn sweeps across it: a tug sliding past one keeps its speed. The closing
-    speed on it, at the steepest heading of the turn, is capped at ``sqrt(2 a (gap - floor))`` (``a`` the
-    docking deceleration), less what the tug's measured closing speed already exceeds that by (the speed
-    loop lagging). The neighbour is taken as still: it limits its own motion the same way.
+    A neighbour counts when the line of the current or of the commanded heading passes it within ``2 rho
+    + g``, or when the turn sweeps across it; not when the tug slides past it with that to spare, nor
+    along a line that brings the two at most ``_GRAZE_M`` closer (a tug docking beside one).
+    The closing speed on it, at the steepest heading of the turn, is capped at ``sqrt(2 a w (gap -
+    g))``: ``a`` the docking deceleration, ``w`` the tug's share of the room, 1/2 beside a free
+    neighbour (which may be closing too, and limits itself the same way), 1 beside an attached one (which
+    holds). Less what the tug's measured closing speed already exceeds that by (the speed loop lagging).
     """
     if params.spacing_tolerance_m is None or params.approach_decel_mps2 is None or speed_mps <= 0.0 or not len(neighbours_m):
         return speed_mps
-    floor = max(field.dmin - params.spacing_tolerance_m, 0.0)
+    # It aims at half the tolerance above the floor: the other half is for what the tug does not see, its own
+    # and the neighbour's estimate errors (2-3 cm in the SITL, which left a tug 2 mm inside the floor)
+    floor = max(field.dmin - params.spacing_tolerance_m / 2.0, 0.0)
     reach = 2.0 * field.robot_radius + floor
     (px, py), (vx, vy) = own.position_m.tolist(), own.velocity_mps.tolist()
     turn = math.remainder(yaw_cmd_rad - own.yaw_rad, math.tau)
     headings = [(math.cos(a), math.sin(a)) for a in (own.yaw_rad, yaw_cmd_rad)]
+    attached = [False] * len(neighbours_m) if neighbours_attached is None else np.asarray(neighbours_attached, dtype=bool).tolist()
     limited = speed_mps
-    for nx, ny in np.asarray(neighbours_m, dtype=float).tolist():
+    for (nx, ny), holds in zip(np.asarray(neighbours_m, dtype=float).tolist(), attached):
         wx, wy = nx - px, ny - py
         distance = math.hypot(wx, wy)
         if distance <= 0.0:
             continue
         bearing = math.remainder(math.atan2(wy, wx) - own.yaw_rad, math.tau)
         swept = 0.0 <= bearing * math.copysign(1.0, turn) <= abs(turn)  # the turn passes through the neighbour's bearing
-        threat = swept or any(wx * hx + wy * hy > 0.0 and abs(wx * hy - wy * hx) < reach for hx, hy in headings)
+        closest = min(distance - _GRAZE_M, reach)
+        threat = swept or any(wx * hx + wy * hy > 0.0 and abs(wx * hy - wy * hx) < closest for hx, hy in headings)
         if not threat:
             continue
         closing = 1.0 if swept else max((wx * hx + wy * hy) / distance for hx, hy in headings)
-        cap = math.sqrt(2.0 * params.approach_decel_mps2 * max(distance - reach, 0.0))
+        share = 1.0 if holds else 0.5
+        cap = math.sqrt(2.0 * params.approach_decel_mps2 * share * max(distance - reach, 0.0))
         overshoot_mps = max((vx * wx + vy * wy) / distance - cap, 0.0)
         limited = min(limited, max(cap - overshoot_mps, 0.0) / closing)
     return limited if limited >= _ZERO_SPEED_MPS else 0.0
@@ -526,7 +540,7 @@ def compute(
     pushed = contact_push(u, bp, clearance, own, barge, params)
     speed, yaw = boat_command(v, own.yaw_rad, params) if pushed is None else pushed
     speed = delivered_approach_limit(speed, own, field.robot_radius, bp, clearance, barge, params)
-    speed = delivered_spacing_limit(speed, yaw, own, neighbours_m, field, params)
+    speed = delivered_spacing_limit(speed, yaw, own, neighbours_m, field, params, neighbours_attached)
     if speed > 0.0:  # turning in place cannot touch the barge: the hull outline lies inside the disc
         yaw = limit_turn_near_hull(yaw, own.yaw_rad, clearance, params)
     cmd = np.array([speed * math.cos(yaw), speed * math.sin(yaw)])
