@@ -11,6 +11,7 @@ cores is in memory (with a latency and loss model where a test says so).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -152,3 +153,38 @@ def test_with_the_capture_law_every_tug_docks_in_the_sitl_without_incident() -> 
     assert pair.sim.world.incidents == []
     assert all(pair.cores[i].phase is Phase.ATTACHED and pair.cores[i].reason == "attached (sensor)" for i in pair.ids)
     assert all(int(pair.autopilot(i).mode) == HOLD for i in pair.ids)
+
+
+def _min_gap_until_grasp(pair: SitlPair, limit_s: float) -> float:
+    """The smallest true disc clearance between two tugs until all attach (or ``limit_s``)."""
+    radius, smallest = pair.config.field.robot_radius, math.inf
+    for _ in range(int(round(limit_s / pair.dt))):
+        pair.step()
+        p = pair.sim.world.tug_state().position_m
+        d = np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1]) + np.eye(len(p)) * 1e9
+        smallest = min(smallest, float(d.min()) - 2 * radius)
+        if all(pair.sim.world.attached):
+            break
+    return smallest
+
+
+def test_boats_from_a_crowded_start_keep_the_spacing_floor_and_all_dock() -> None:
+    # Four tugs in a 2 x 2 block 0.2 m apart (dmin 0.2), headings 20-55 deg off the barge. A boat moves along
+    # its heading, not along the field's velocity, so without the boat's own spacing limit (control.py,
+    # module doc 8) two of them end touching; with it none comes within the floor dmin - spacing_tolerance.
+    starts = [(0.071, 2.861, -78.6), (0.767, 2.861, -125.4), (0.071, 3.557, -69.7), (0.767, 3.557, -125.2)]
+    tugs = [{"id": f"tug{n + 1}", "sysid": n + 1, "start_xy_m": [x, y], "start_yaw_deg": yaw} for n, (x, y, yaw) in enumerate(starts)]
+    cfg = make_config(controller__law="capture", tugs=tugs)
+    floor = cfg.field.dmin - cfg.controller.spacing_tolerance_m
+    gaps = {}
+    for limited in (True, False):
+        pair = SitlPair(cfg)
+        if not limited:
+            for core in pair.cores.values():
+                core.control_params = dataclasses.replace(core.control_params, spacing_tolerance_m=None)
+        pair.run(1.0)
+        pair.start()
+        gaps[limited] = _min_gap_until_grasp(pair, 90.0)
+        assert all(pair.sim.world.attached) and pair.sim.world.incidents == [], limited
+    assert gaps[True] >= floor
+    assert gaps[False] < floor - 0.1
