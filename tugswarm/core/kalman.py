@@ -92,8 +92,12 @@ class EstimatorParams:
 
     own_accel_psd: float = 0.02
     """Own tug: white-noise acceleration spectral density [m^2/s^3]."""
-    own_yaw_accel_psd: float = 0.05
-    """Own tug: white-noise yaw acceleration spectral density [rad^2/s^3]."""
+    own_yaw_accel_psd: float = 0.5
+    """Own tug: white-noise yaw acceleration spectral density [rad^2/s^3]. 0.5 since session 9 (0.05 before):
+    Rover slews its turn rate at up to ATC_STR_ACC_MAX = 120 deg/s^2, 0.21 rad/s in one 10 Hz step, and
+    at 0.05 a tug that began to turn in place (0.1 -> 0.65 rad/s in 0.3 s) had its AHRS heading refused for
+    the ten steps before the restart, with the filter's heading up to 0.75 rad behind (configs/fig8-boats.toml:
+    75 refusals on one tug). At 0.5 that is a 1-sigma rate change per step: no refusal in the same logs."""
     neighbour_accel_psd: float = 0.05
     """Neighbour tracks: acceleration spectral density [m^2/s^3] (a neighbour's manoeuvres are unknown)."""
     barge_accel_psd: float = 0.005
