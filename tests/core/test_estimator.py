@@ -243,6 +243,39 @@ def test_a_heading_refused_ten_times_in_a_row_restarts_the_heading_only(with_rat
 
 
 
+# A SITL tug's AHRS (t, ENU yaw, yaw rate) at 10 Hz as it reversed a 0.6 rad/s turn to turn in place the other
+# way (configs/fig8-boats.toml with the paper's law, tug2, t = 33.0-36.2 s): -0.65 -> +0.65 rad/s in 0.6 s
+REVERSAL = [(33.01, -0.7793, 0.0553), (33.11, -0.7693, 0.0272), (33.21, -0.7767, 0.0147), (33.31, -0.7741, 0.0),
+            (33.41, -0.7634, 0.0131), (33.51, -0.7692, 0.0239), (33.61, -0.7595, 0.0246), (33.71, -0.7827, -0.1344),
+            (33.81, -0.8316, -0.372), (33.91, -0.8964, -0.5198), (34.01, -0.9426, -0.558), (34.11, -1.0024, -0.5722),
+            (34.21, -1.0603, -0.5744), (34.31, -1.1219, -0.5793), (34.41, -1.1778, -0.5774), (34.51, -1.2325, -0.5794),
+            (34.61, -1.2866, -0.5955), (34.71, -1.3755, -0.6043), (34.81, -1.4066, -0.6451), (34.91, -1.4712, -0.5708),
+            (35.01, -1.5237, -0.4466), (35.11, -1.5448, -0.2552), (35.21, -1.5331, -0.0153), (35.31, -1.47, 0.3133),
+            (35.41, -1.4149, 0.5555), (35.51, -1.344, 0.6427), (35.61, -1.276, 0.6544), (35.71, -1.2343, 0.6544),
+            (35.81, -1.1574, 0.6613), (35.91, -1.0775, 0.6552), (36.01, -0.9972, 0.6503), (36.11, -0.9652, 0.5787),
+            (36.21, -0.897, 0.5113)]
+
+
+@pytest.mark.parametrize("yaw_noise, fused", [(P.own_yaw_accel_psd, True), (0.05, False)])
+def test_a_tug_that_reverses_its_turn_keeps_its_heading_fused(yaw_noise: float, fused: bool) -> None:
+    # with the yaw noise of before session 9 (0.05 rad^2/s^3) the gate refused the reversal, and the heading
+    # coasted on the old rate, up to 0.75 rad behind the sensor in the live core, until the restart
+    own = OwnEstimator(EstimatorParams(own_yaw_accel_psd=yaw_noise))
+    t0, yaw0, _ = REVERSAL[0]
+    own.update_fix(t0 - 0.05, np.zeros(2), np.zeros(2))
+    verdicts, worst = [], 0.0
+    for t, yaw, rate in REVERSAL:
+        own.update_fix(t, np.zeros(2), np.zeros(2))
+        verdicts.append(own.update_heading(t, yaw, rate))
+        estimate = own.estimate(t)
+        assert estimate is not None
+        worst = max(worst, abs(estimate.yaw_rad - yaw))
+    if fused:
+        assert verdicts == [Verdict.ACCEPTED] * len(REVERSAL) and worst < 0.1, worst
+    else:
+        assert verdicts.count(Verdict.GATED) >= 5 and worst > 0.5, worst
+
+
 def test_a_heading_spike_is_refused_and_does_not_restart_the_heading() -> None:
     own = _settled_heading(True)
     for k in range(1, 31):  # a spike every third sample: never ten refusals in a row

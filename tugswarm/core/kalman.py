@@ -94,10 +94,11 @@ class EstimatorParams:
     """Own tug: white-noise acceleration spectral density [m^2/s^3]."""
     own_yaw_accel_psd: float = 0.5
     """Own tug: white-noise yaw acceleration spectral density [rad^2/s^3]. 0.5 since session 9 (0.05 before):
-    Rover slews its turn rate at up to ATC_STR_ACC_MAX = 120 deg/s^2, 0.21 rad/s in one 10 Hz step, and
-    at 0.05 a tug that began to turn in place (0.1 -> 0.65 rad/s in 0.3 s) had its AHRS heading refused for
-    the ten steps before the restart, with the filter's heading up to 0.75 rad behind (configs/fig8-boats.toml:
-    75 refusals on one tug). At 0.5 that is a 1-sigma rate change per step: no refusal in the same logs."""
+    a SITL tug reverses a 0.6 rad/s turn in 0.6 s, up to 4 rad/s^2 (0.4 rad/s in one 10 Hz step; Rover slews
+    its target rate at ATC_STR_ACC_MAX = 120 deg/s^2), and at 0.05 the gate refused nine AHRS headings in a
+    row as it did, the filter's heading falling up to 0.7 rad behind until the restart (configs/fig8-boats.toml:
+    75 refusals on one tug; tests/core/test_estimator.py replays one reversal). At 0.5 a step's rate change has
+    a sigma of 0.22 rad/s: no refusal in the same logs, the heading within 0.07 rad of the sensor."""
     neighbour_accel_psd: float = 0.05
     """Neighbour tracks: acceleration spectral density [m^2/s^3] (a neighbour's manoeuvres are unknown)."""
     barge_accel_psd: float = 0.005
