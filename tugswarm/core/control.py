@@ -185,8 +185,8 @@ class ControlParams:
     """Once the disc overlaps the hull, an outward law velocity up to this x the overlap is the law undoing the
     overlap, not leaving (the capture law's gain is 3/s) [1/s]."""
     spacing_tolerance_m: float | None = 0.05
-    """The boat's own motion closes on no neighbour below ``dmin`` minus this (the study's spacing floor;
-    module doc, 8) [m]; None = no limit."""
+    """How far below ``dmin`` a pair may come (``controller.spacing_tolerance_m``: the study's floor is ``dmin``
+    minus this); the boat's own motion keeps half of it in hand (module doc, 8) [m]. None = no limit."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.vmax_mps) and self.vmax_mps > 0):
@@ -426,8 +426,8 @@ def delivered_spacing_limit(
         return speed_mps
     # It aims at half the tolerance above the floor: the other half is for what the tug does not see, its own
     # and the neighbour's estimate errors (2-3 cm in the SITL, which left a tug 2 mm inside the floor)
-    floor = max(field.dmin - params.spacing_tolerance_m / 2.0, 0.0)
-    reach = 2.0 * field.robot_radius + floor
+    kept_gap = max(field.dmin - params.spacing_tolerance_m / 2.0, 0.0)
+    reach = 2.0 * field.robot_radius + kept_gap
     (px, py), (vx, vy) = own.position_m.tolist(), own.velocity_mps.tolist()
     turn = math.remainder(yaw_cmd_rad - own.yaw_rad, math.tau)
     headings = [(math.cos(a), math.sin(a)) for a in (own.yaw_rad, yaw_cmd_rad)]
