@@ -258,14 +258,14 @@ def test_the_simulation_hears_announcements_one_state_period_late() -> None:
 KEEP = dataclasses.replace(LAW, relay_keep=True, relay_keep_s=1.0)  # the kept point as session 6 made it
 
 
-def _kept_pair(k: KeptPoints | None, row: int = 0) -> tuple[float, bool, float, float] | None:
+def _kept_pair(k: KeptPoints | None, row: int = 0) -> tuple[float, bool, float, float, float] | None:
     """The one-robot form's ``kept``: row ``row`` of the batch's, None where nothing is kept (NaN ``s`` where
     only a sweep direction is)."""
     if k is None or not (k.ok[row] or k.sweep[row] != 0.0):
         return None
     if not k.ok[row]:
-        return math.nan, False, 0.0, float(k.sweep[row])
-    return float(k.s[row]), bool(k.up[row]), float(k.heard_s[row]), float(k.sweep[row])
+        return math.nan, False, 0.0, float(k.sweep[row]), float(k.sweep_s[row])
+    return float(k.s[row]), bool(k.up[row]), float(k.heard_s[row]), float(k.sweep[row]), float(k.sweep_s[row])
 
 
 def test_a_kept_point_nearer_than_every_point_heard_is_kept_until_it_goes_stale() -> None:
@@ -304,7 +304,7 @@ def test_a_kept_point_taken_meanwhile_is_moved_on_past_what_the_robot_sees() -> 
     late = np.array([-1.5 - 0.27, 0.75 + 0.27])
     now, att_now = np.vstack([world, late]), np.append(att, False)
     kept = KeptPoints(np.array([7.434] + [0.0] * 5), np.array([True] + [False] * 5), np.array([True] + [False] * 5),
-                      np.array([1.0] + [0.0] * 5), np.zeros(6))
+                      np.array([1.0] + [0.0] * 5), np.zeros(6), np.full(6, -np.inf))
     plan = KEEP.plan(now, att_now, RECT, TUGS, announcements=Announcements.none(6), kept=kept, t_s=1.5)
     assert plan.relayed[0] and abs(plan.delta[0] - (7.5 + 0.704 - 6.02)) < TOL
     assert abs(plan.kept.s[0] - (7.5 + 0.704)) < TOL and plan.kept.heard_s[0] == 1.0  # moved on, not heard anew
@@ -349,7 +349,8 @@ def _agree_kept(seed: int, hull: Hull, params: FieldParams, age: float, law: Cap
         kept = KeptPoints.none(m).put(np.array([0]), KeptPoints(np.array([rng.uniform(0.0, hull.perimeter)]),
                                                                  np.array([rng.random() < 0.5]), np.array([True]),
                                                                  np.array([5.0 - age]),
-                                                                 np.array([float(rng.integers(-1, 2))])))
+                                                                 np.array([float(rng.integers(-1, 2))]),
+                                                                 np.array([5.0 - rng.uniform(0.0, 4.0)])))
         batch_ann = None if hearing == "none" else ann
         one_ann = None if hearing == "none" else _pairs(ann, range(1, m))
         batch_u, batch_kept = law.steer(pos, flags, hull, params, announcements=batch_ann, kept=kept, t_s=5.0)
@@ -358,10 +359,11 @@ def _agree_kept(seed: int, hull: Hull, params: FieldParams, age: float, law: Cap
         assert (one_kept is None) == (not batch_kept.ok[0] and batch_kept.sweep[0] == 0.0)
         if one_kept is not None and batch_kept.ok[0]:
             assert abs((one_kept[0] - batch_kept.s[0] + 0.5 * hull.perimeter) % hull.perimeter - 0.5 * hull.perimeter) < TOL
-            assert one_kept[1:] == (bool(batch_kept.up[0]), float(batch_kept.heard_s[0]), float(batch_kept.sweep[0]))
+            assert one_kept[1:] == (bool(batch_kept.up[0]), float(batch_kept.heard_s[0]), float(batch_kept.sweep[0]),
+                                    float(batch_kept.sweep_s[0]))
             used += one_kept[2] != 5.0
         elif one_kept is not None:
-            assert math.isnan(one_kept[0]) and one_kept[3] == batch_kept.sweep[0]
+            assert math.isnan(one_kept[0]) and one_kept[3:] == (batch_kept.sweep[0], batch_kept.sweep_s[0])
     return used
 
 
@@ -419,7 +421,7 @@ def test_a_kept_point_on_the_other_side_is_not_taken_with_own_side() -> None:
     law = CaptureLaw(relay=True, relay_keep=True, relay_own_side=True, own_index=1)  # sweeps clockwise
     made = law.announce(world, att, RECT, TUGS)
     ccw_kept = KeptPoints(np.array([made.s_ccw[5]] + [0.0] * 5), np.array([True] + [False] * 5),
-                          np.array([True] + [False] * 5), np.array([3.0] + [0.0] * 5), np.zeros(6))
+                          np.array([True] + [False] * 5), np.array([3.0] + [0.0] * 5), np.zeros(6), np.full(6, -np.inf))
     plan = law.plan(world, att, RECT, TUGS, announcements=Announcements.none(6), kept=ccw_kept, t_s=3.2)
     assert not plan.relayed[0] and plan.delta[0] == -1e300  # its own clockwise sweep, not the kept ccw point
     u, kept = law.steer_of_one(world[0], world[1:], att[1:], RECT, TUGS, _pairs(Announcements.none(6), range(1, 6)),
@@ -490,7 +492,7 @@ def test_a_blind_robot_sweeps_on_the_way_its_dropped_point_lay() -> None:
     world, att = _chain(6.02, [4.6, 5.31, 6.02, 6.73, 7.44])
     law = CaptureLaw(own_index=1)
     old = KeptPoints(np.array([7.8] + [0.0] * 5), np.array([True] + [False] * 5), np.array([True] + [False] * 5),
-                     np.array([1.0] + [0.0] * 5), np.array([1.0] + [0.0] * 5))
+                     np.array([1.0] + [0.0] * 5), np.array([1.0] + [0.0] * 5), np.full(6, -np.inf))
     for memory, way in ((True, 1e300), (False, -1e300)):
         numbered = dataclasses.replace(law, sweep_memory=memory)
         plan = numbered.plan(world, att, RECT, TUGS, announcements=Announcements.none(6), kept=old, t_s=3.0)
@@ -501,6 +503,30 @@ def test_a_blind_robot_sweeps_on_the_way_its_dropped_point_lay() -> None:
         np.testing.assert_allclose(u, numbered.steer(world, att, RECT, TUGS, announcements=Announcements.none(6),
                                                      kept=old, t_s=3.0)[0][0], rtol=0.0, atol=TOL)
         assert (kept is None) == (not memory) and (kept is None or (math.isnan(kept[0]) and kept[3] == 1.0))
+
+
+def test_a_blind_robot_keeps_its_way_while_the_chain_s_hint_that_way_blinks() -> None:
+    # hint_hold_s: robot 0 swept clockwise towards a hint last heard at t = 2 s; now the chain below it passes
+    # on only a counter-clockwise hint (the clockwise one vanished for a round, as when the far gap is being
+    # filled). Within 3 s it sweeps on clockwise; later, or without the hold, it turns; and a clockwise hint
+    # heard but farther is an answer, not a blink: it turns for the nearer one at once
+    world, att = _chain(6.02, [4.6, 5.31, 6.02, 6.73, 7.44])
+    none, yes = np.zeros(6, dtype=bool), np.array([False] + [True] * 5)
+    only_ccw = Announcements(np.zeros(6), np.zeros(6), none, none, np.full(6, 8.5), np.zeros(6), yes, none)
+    both = Announcements(np.zeros(6), np.zeros(6), none, none, np.full(6, 8.5), np.full(6, 3.0), yes, yes)
+    cw_way = KeptPoints(np.zeros(6), none, none, np.zeros(6), np.array([-1.0] + [0.0] * 5), np.array([2.0] + [-np.inf] * 5))
+    law = CaptureLaw()
+    for heard, hold, t, way in ((only_ccw, 3.0, 3.0, -1e300), (only_ccw, 3.0, 4.9, -1e300), (only_ccw, 3.0, 5.0, 1e300),
+                                (only_ccw, None, 3.0, 1e300), (both, 3.0, 3.0, 1e300)):
+        held = dataclasses.replace(law, hint_hold_s=hold)
+        plan = held.plan(world, att, RECT, TUGS, announcements=heard, kept=cw_way, t_s=t)
+        assert not plan.relayed[0] and plan.delta[0] == way, (hold, t)
+        assert plan.kept.sweep[0] == np.sign(way) and plan.kept.sweep_s[0] == (t if way > 0 else 2.0)
+        u, kept = held.steer_of_one(world[0], world[1:], att[1:], RECT, TUGS, _pairs(heard, range(1, 6)),
+                                    _kept_pair(cw_way), t)
+        np.testing.assert_allclose(u, held.steer(world, att, RECT, TUGS, announcements=heard, kept=cw_way,
+                                                 t_s=t)[0][0], rtol=0.0, atol=TOL)
+        assert kept == _kept_pair(plan.kept)
 
 
 def test_the_ship_trial_of_seed_2_that_left_a_robot_circling_in_the_bow_cone_grasps() -> None:

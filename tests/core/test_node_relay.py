@@ -150,7 +150,7 @@ def test_a_free_tug_keeps_the_heard_point_through_its_ticks_until_it_goes_stale(
     assert heading[(False, 0.25)] < -0.05 and heading[(True, 0.25)] < -0.05  # both heard it: west
     assert heading[(False, 0.8)] > 0.05  # silent teller, nothing kept: back east
     assert heading[(True, 0.8)] < -0.05  # kept: still west, 0.5 s after it was last heard
-    s_kept, up, heard_s, way = kept_at[0.8]
+    s_kept, up, heard_s, way, _ = kept_at[0.8]
     assert abs(s_kept - ccw) < 1e-9 and up and 0.1 <= heard_s < 0.3 and way == 1.0
     # more than relay_keep_s later: the point is dropped (above the lane it aims at the nearer end it sees,
     # east), and only the way it lay is remembered (sweep_memory: for when it sweeps blind in the lane)

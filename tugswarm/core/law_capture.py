@@ -49,7 +49,9 @@ it from step to step (:attr:`CaptureLaw.relay_keep`). Announcements are heard la
 study, a neighbour's last tug state in the daemon). All on by default since session 7. Since session 8 an
 attached robot that verifies no point on a side passes on a *gap hint* from the attached neighbour beyond it
 (:attr:`CaptureLaw.gap_hints`), and a blind robot in the lane sweeps towards the nearer hint it hears, else
-the way its last relayed point or hint lay (:attr:`CaptureLaw.sweep_memory`), else by its parity.
+the way its last relayed point or hint lay (:attr:`CaptureLaw.sweep_memory`), else by its parity. Since
+session 9 a blind robot keeps the way it sweeps for up to :attr:`CaptureLaw.hint_hold_s` while it hears no
+point or hint on that side and only hints on the other (a chain's hint blinks while its gap is filled).
 
 Decentralised: robot ``i`` uses its own position and the positions (and attached flags, when known;
 without them attached robots still block, by their clearance) of the robots within ``neighbour_range``,
@@ -75,7 +77,7 @@ from tugswarm.core.field_params import FieldParams
 from tugswarm.core.geometry import Hull
 from tugswarm.core.law_capture_arcs import boundary_at, edge_starts, hop_over_arcs, hull_view, sees_blockers
 from tugswarm.core.law_capture_one import capture_announcement_of_one, capture_steer_of_one, capture_velocity_of_one
-from tugswarm.core.law_capture_relay import (END_SLACK_M, VALUE_TIE, Announcements, KeptPoints, announce, hint_sides,
+from tugswarm.core.law_capture_relay import (END_SLACK_M, VALUE_TIE, Announcements, KeptPoints, announce, hint_distances,
                                              kept_offsets, point_values, relayed_offsets)
 from tugswarm.core.laws import LAWS, grouped_pairs, register_law, saturate
 
@@ -215,6 +217,14 @@ class CaptureLaw:
     attached robots tells where its far gaps are; a blind robot in the lane sweeps towards the nearer hint
     it hears (it lands only on points it or an announcer verifies). Fleet50 2.51 -> 2.1 x the bound
     (docs/capture.md §5.6). Session 8."""
+    hint_hold_s: float | None = 3.0
+    """With :attr:`sweep_memory` and :attr:`gap_hints`, a robot that swept towards a hint keeps that way for up
+    to this long [s] after it last heard a point or hint on that side, while it hears hints only on the other
+    side. A chain's hint blinks: an attached robot passes one on only if its neighbour beyond it announced one
+    the round before, and while the gap at the chain's end is being filled the hints along the chain vanish
+    for a round, at once. A blind robot then heard only the other side's hint and turned, then back: the last
+    robot of fleet50 turned a median 7 times in the lane (8 trials), 3.2 m of its 10.2 m of arc. None: turn at
+    once (session 8). Session 9: fleet50 2.13 -> 1.97 x the bound (docs/capture.md §5.7)."""
     name: str = "capture"
 
     def __post_init__(self) -> None:
@@ -222,7 +232,7 @@ class CaptureLaw:
                     "relay_keep_s"):
             if not getattr(self, key) > 0:
                 raise ValueError(f"{key}: must be > 0, got {getattr(self, key)}")
-        for key in ("speed_limit_mps", "spacing_tolerance_m"):
+        for key in ("speed_limit_mps", "spacing_tolerance_m", "hint_hold_s"):
             value = getattr(self, key)
             if value is not None and not value > 0:
                 raise ValueError(f"{key}: must be > 0 or None, got {value}")
@@ -338,8 +348,15 @@ class CaptureLaw:
         if remember and kept is not None:  # the way the last relayed point or hint lay
             sweep = np.where(kept.sweep != 0.0, np.copysign(np.inf, kept.sweep), sweep)
         hint = np.zeros(n)
+        heard_ccw = heard_cw = np.zeros(n, dtype=bool)  # a point or hint heard on that side
         if self.relay and self.gap_hints and announcements is not None:  # towards the nearer far gap heard of
-            hint = hint_sides(s, perimeter, me, ot, announcements)
+            d_ccw, d_cw = hint_distances(s, perimeter, me, ot, announcements)
+            heard_ccw, heard_cw = np.isfinite(d_ccw), np.isfinite(d_cw)
+            hint = np.where(~heard_ccw & ~heard_cw, 0.0, np.where(d_ccw <= d_cw, 1.0, -1.0))
+            if remember and kept is not None and self.hint_hold_s is not None:  # the blinking chain (hint_hold_s)
+                held = ((kept.sweep != 0.0) & (hint != 0.0) & (hint != kept.sweep)
+                        & ~np.where(kept.sweep > 0.0, heard_ccw, heard_cw) & (t_s - kept.sweep_s < self.hint_hold_s))
+                hint = np.where(held, kept.sweep, hint)
             sweep = np.where(hint != 0.0, np.copysign(np.inf, hint), sweep)
         blind = np.where(e > self.approach_height * lane, nearer, sweep)
         relayed = np.zeros(n, dtype=bool)
@@ -413,8 +430,11 @@ class CaptureLaw:
             way = np.zeros(n) if kept is None or not remember else kept.sweep
             if remember:
                 way = np.where(relayed & (point != 0.0), np.sign(point), np.where(hint != 0.0, hint, way))
+            confirmed = relayed | np.where(way > 0.0, heard_ccw, np.where(way < 0.0, heard_cw, False))
+            since = np.full(n, -np.inf) if kept is None else kept.sweep_s
             new_kept = KeptPoints(np.where(keeping, np.mod(s + point, perimeter), 0.0), keeping & (point >= 0.0),
-                                  keeping, np.where(keeping, last_heard, 0.0), np.where(att, 0.0, way))
+                                  keeping, np.where(keeping, last_heard, 0.0), np.where(att, 0.0, way),
+                                  np.where(confirmed, t_s, since))
         return Plan(
             s=s, clearance=e, free_here=free_here, x_right=x_right, x_left=x_left, verified_right=ok_r,
             verified_left=ok_l, relayed=relayed & ~att, kept=new_kept, delta=delta, nominal=u,
@@ -463,10 +483,10 @@ class CaptureLaw:
 
     def steer_of_one(self, own: NDArray[np.float64], neighbours: NDArray[np.float64],
                      neighbours_attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
-                     announcements: Any = None, kept: tuple[float, bool, float, float] | None = None,
+                     announcements: Any = None, kept: tuple[float, bool, float, float, float] | None = None,
                      t_s: float = 0.0) -> tuple[NDArray[np.float64], tuple[float, bool, float, float] | None]:
         """:meth:`velocity_of_one` with the relayed point kept between steps (:attr:`relay_keep`): row 0 of
-        :meth:`steer`; ``kept`` is ``(s, up, heard_s, sweep)`` or None, as returned the step before."""
+        :meth:`steer`; ``kept`` is ``(s, up, heard_s, sweep, sweep_s)`` or None, as returned the step before."""
         u, kept_now = capture_steer_of_one(self, own, neighbours, neighbours_attached, hull, params,
                                            announcements=announcements, kept=kept, t_s=t_s)
         return np.array(u), kept_now

@@ -334,15 +334,19 @@ def _heard_point(said: tuple[float | None, ...], side: int) -> float | None:
     return said[2 + side] if point is None and len(said) > 2 else point
 
 
-def _hint_side(s0: float, perimeter: float, heard: list[tuple[float | None, ...]]) -> float:
-    """``law_capture_relay.hint_sides`` for one robot: +1 / -1 / 0."""
-    dist = [math.inf, math.inf]  # counter-clockwise, clockwise
+def _hint_distances(s0: float, perimeter: float, heard: list[tuple[float | None, ...]]) -> tuple[float, float]:
+    """``law_capture_relay.hint_distances`` for one robot: ``(counter-clockwise, clockwise)``, inf for none."""
+    dist = [math.inf, math.inf]
     for said in heard:
         for side in (0, 1):
             point = _heard_point(said, side)
             if point is not None:
                 dist[side] = min(dist[side], _travelled(s0, point, perimeter, side == 0))
-    d_ccw, d_cw = dist
+    return dist[0], dist[1]
+
+
+def _hint_side(d_ccw: float, d_cw: float) -> float:
+    """``law_capture_relay.hint_sides`` for one robot, from its `_hint_distances`: +1 / -1 / 0."""
     if math.isinf(d_ccw) and math.isinf(d_cw):
         return 0.0
     return 1.0 if d_ccw <= d_cw else -1.0
@@ -405,7 +409,7 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
 
 def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_attached: Any,
                          hull: Hull, params: FieldParams, trace: dict[str, Any] | None = None,
-                         announcements: Any = None, kept: tuple[float, bool, float, float] | None = None,
+                         announcements: Any = None, kept: tuple[float, bool, float, float, float] | None = None,
                          t_s: float = 0.0) -> tuple[tuple[float, float], tuple[float, bool, float, float] | None]:
     """Row 0 of ``law.steer(vstack([own, neighbours]), [False, *neighbours_attached], hull, params, ...)``.
 
@@ -423,8 +427,8 @@ def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_
             ``announcements`` rows 1..M (``law_capture_relay.Announcements``). Heard only with
             ``law.relay``, from neighbours within range.
         kept, t_s: with ``law.relay_keep``, what the robot kept from the previous step, ``(s, up, heard_s,
-            sweep)`` (``law_capture_relay.KeptPoints`` row 0; ``s`` NaN when only the sweep direction is
-            kept) or None, and the time now [s].
+            sweep, sweep_s)`` (``law_capture_relay.KeptPoints`` row 0; ``s`` NaN when only the sweep direction
+            is kept; a 4-tuple of session 8 reads as ``sweep_s = -inf``) or None, and the time now [s].
 
     Returns:
         ``((u_x, u_y), kept)``: the velocity [m/s] and what to keep for the next step (None when the
@@ -474,10 +478,18 @@ def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_
     next_right = min((lo for lo, _ in arcs if lo >= 0.0), default=math.inf)
     next_left = max((hi for _, hi in arcs if hi <= 0.0), default=-math.inf)
     relayed = False
-    kept_now: tuple[float, bool, float, float] | None = None
+    kept_now: tuple[float, bool, float, float, float] | None = None
     remember = law.relay and law.relay_keep and law.sweep_memory
     way = kept[3] if remember and kept is not None and len(kept) > 3 else 0.0  # law.sweep_memory
-    hint = _hint_side(s0, perimeter, heard) if law.relay and law.gap_hints and heard else 0.0
+    since = kept[4] if kept is not None and len(kept) > 4 else -math.inf  # when a point or hint that way was heard
+    hint, heard_ccw, heard_cw = 0.0, False, False
+    if law.relay and law.gap_hints and heard:
+        d_ccw, d_cw = _hint_distances(s0, perimeter, heard)
+        heard_ccw, heard_cw = not math.isinf(d_ccw), not math.isinf(d_cw)
+        hint = _hint_side(d_ccw, d_cw)
+        if (remember and kept is not None and law.hint_hold_s is not None and way != 0.0 and hint != 0.0
+                and hint != way and not (heard_ccw if way > 0.0 else heard_cw) and t_s - since < law.hint_hold_s):
+            hint = way  # law_capture.CaptureLaw.hint_hold_s: the chain's hint on the way kept blinked
     stretch: tuple[float, float] | None = None  # the landing stretch (law_capture.CaptureLaw._better_vertex)
     if free_here:  # grasp ascent on a free stretch; vertices are the maxima of |rbar|
         sigma = _sign(q0x * g.tx[edge0] + q0y * g.ty[edge0]) if on_edge0 else 0.0
@@ -525,17 +537,19 @@ def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_
             if relay is not None:  # one hop: a neighbour's verified free point (law_capture_relay.py)
                 delta, relayed = relay, True
                 if law.relay_keep:
-                    kept_now = ((s0 + relay) % perimeter, relay >= 0.0, last_heard, 0.0)
+                    kept_now = ((s0 + relay) % perimeter, relay >= 0.0, last_heard, 0.0, 0.0)
             elif e > law.approach_height * lane:
                 delta = x_right if x_right <= -x_left else x_left
             else:  # the own sweep
                 delta = sweep
     if remember:  # law_capture.CaptureLaw.sweep_memory: the relayed point's side, else the hint's, else as before
         way = _sign(delta) if relayed and delta != 0.0 else hint if hint != 0.0 else way
-        if kept_now is not None:
-            kept_now = (*kept_now[:3], way)
-        elif way != 0.0:
-            kept_now = (math.nan, False, 0.0, way)
+    if relayed or (heard_ccw if way > 0.0 else heard_cw if way < 0.0 else False):
+        since = t_s  # a point or hint heard the way the robot goes (hint_hold_s)
+    if kept_now is not None:
+        kept_now = (*kept_now[:3], way if remember else 0.0, since)
+    elif remember and way != 0.0:
+        kept_now = (math.nan, False, 0.0, way, since)
     if stretch is not None and law.vertex_gain is not None and not math.isinf(delta):
         delta = _better_vertex(g, s0, delta, stretch, params.neighbour_range, law.vertex_gain,
                                (n0x, n0y, sd, landing, rho, law.verify_slack * claim))

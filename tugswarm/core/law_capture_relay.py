@@ -48,7 +48,7 @@ from tugswarm.core.law_capture_arcs import (END_SLACK_M, KEEP_EPS_S, VALUE_TIE, 
 if TYPE_CHECKING:
     from tugswarm.core.law_capture import CaptureLaw
 
-__all__ = ["Announcements", "KeptPoints", "announce", "chain_hints", "hint_sides", "kept_offsets", "point_values",
+__all__ = ["Announcements", "KeptPoints", "announce", "chain_hints", "hint_distances", "hint_sides", "kept_offsets", "point_values",
            "relayed_offsets", "END_SLACK_M", "VALUE_TIE"]
 
 
@@ -123,7 +123,9 @@ class KeptPoints(_RobotRows):
     counter-clockwise of the robot, ``heard_s`` the time [s] the point was last heard from a neighbour;
     ``sweep`` the direction (+1 counter-clockwise, -1 clockwise, 0 none yet) of the last relayed point or
     gap hint the robot steered by (:attr:`CaptureLaw.sweep_memory
-    <tugswarm.core.law_capture.CaptureLaw.sweep_memory>`), kept after the point itself is dropped.
+    <tugswarm.core.law_capture.CaptureLaw.sweep_memory>`), kept after the point itself is dropped;
+    ``sweep_s`` the time [s] a relayed point or a hint on that side was last heard (-inf: never;
+    :attr:`CaptureLaw.hint_hold_s <tugswarm.core.law_capture.CaptureLaw.hint_hold_s>`).
     """
 
     s: NDArray[np.float64]
@@ -131,11 +133,13 @@ class KeptPoints(_RobotRows):
     ok: NDArray[np.bool_]
     heard_s: NDArray[np.float64]
     sweep: NDArray[np.float64]
+    sweep_s: NDArray[np.float64]
 
     @staticmethod
     def none(n: int) -> "KeptPoints":
         """No point kept by any of ``n`` robots."""
-        return KeptPoints(np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n), np.zeros(n))
+        return KeptPoints(np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n), np.zeros(n),
+                          np.full(n, -np.inf))
 
 
 def announce(law: "CaptureLaw", positions: NDArray[np.float64], attached: NDArray[np.bool_], hull: Hull,
@@ -202,15 +206,23 @@ def chain_hints(out: Announcements, s: NDArray[np.float64], perimeter: float, at
         ok_hint[use] = True
 
 
-def hint_sides(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int64], ot: NDArray[np.int64],
-               heard: Announcements) -> NDArray[np.float64]:
-    """(M,) per listener +1 / -1 when the nearest point its neighbours ``ot`` announced or hinted lies
-    counter-clockwise / clockwise of it (travelling the way it was announced), 0 when it heard none."""
+def hint_distances(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int64], ot: NDArray[np.int64],
+                   heard: Announcements) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(M,) twice: per listener the arc to the nearest point its neighbours ``ot`` announced or hinted
+    counter-clockwise and clockwise of it (travelling the way it was announced); inf where it heard none."""
     d_ccw, d_cw = np.full(len(s), np.inf), np.full(len(s), np.inf)
     for up, dist in ((True, d_ccw), (False, d_cw)):
         point, known = heard.known(up)
         m = known[ot]
         np.minimum.at(dist, me[m], _travelled(s[me[m]], point[ot[m]], perimeter, up))
+    return d_ccw, d_cw
+
+
+def hint_sides(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int64], ot: NDArray[np.int64],
+               heard: Announcements) -> NDArray[np.float64]:
+    """(M,) per listener +1 / -1 when the nearest point its neighbours ``ot`` announced or hinted lies
+    counter-clockwise / clockwise of it (:func:`hint_distances`), 0 when it heard none."""
+    d_ccw, d_cw = hint_distances(s, perimeter, me, ot, heard)
     return np.where(np.isinf(d_ccw) & np.isinf(d_cw), 0.0, np.where(d_ccw <= d_cw, 1.0, -1.0))
 
 
