@@ -16,12 +16,12 @@ from pathlib import Path
 from tugswarm.config import load_config
 from tugswarm.study import _table
 
-LABELS = {"capture-norelay": "capture, relay off (50ff1f1)", "capture-s7": "capture, session 7 (184b99a)"}
+LABELS = {"capture-norelay": "capture, relay off (50ff1f1)", "capture-s8": "capture, session 8 (cbbd731)"}
 """Row files of the capture law run with options or at an earlier commit (file tag -> the name shown).
-``capture`` is the default law (session 8: relay, kept point 1.25 s, value pick, funnel 2.0, sweep memory and
-gap hints); ``capture-s7`` the default of session 7 (without the last two); ``capture-norelay`` the default
-before session 7. The relay rows of sessions 5-7 (875ee4e, a86035c, b5900cb, the memory at 1.0 s and 2.0 s)
-are in ``older-laws/``, see each row's meta."""
+``capture`` is the default law (session 9: relay, kept point 1.25 s, value pick, funnel 2.0, sweep memory, gap
+hints and the hint hold); ``capture-s8`` the default of session 8 (without the hold); ``capture-norelay`` the
+default before session 7. Session 7's default rows (``capture-s7-184b99a``) and the relay rows of sessions 5-7
+(875ee4e, a86035c, b5900cb, the memory at 1.0 s and 2.0 s) are in ``older-laws/``, see each row's meta."""
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
