@@ -78,7 +78,7 @@ from tugswarm.core.geometry import Hull
 from tugswarm.core.law_capture_arcs import boundary_at, edge_starts, hop_over_arcs, hull_view, sees_blockers
 from tugswarm.core.law_capture_one import capture_announcement_of_one, capture_steer_of_one, capture_velocity_of_one
 from tugswarm.core.law_capture_relay import (END_SLACK_M, VALUE_TIE, Announcements, KeptPoints, announce, hint_distances,
-                                             kept_offsets, point_values, relayed_offsets)
+                                             hint_sides, kept_offsets, point_values, relayed_offsets)
 from tugswarm.core.laws import LAWS, grouped_pairs, register_law, saturate
 
 __all__ = ["Announcements", "CaptureLaw", "KeptPoints", "Plan"]
@@ -352,7 +352,7 @@ class CaptureLaw:
         if self.relay and self.gap_hints and announcements is not None:  # towards the nearer far gap heard of
             d_ccw, d_cw = hint_distances(s, perimeter, me, ot, announcements)
             heard_ccw, heard_cw = np.isfinite(d_ccw), np.isfinite(d_cw)
-            hint = np.where(~heard_ccw & ~heard_cw, 0.0, np.where(d_ccw <= d_cw, 1.0, -1.0))
+            hint = hint_sides(d_ccw, d_cw)
             if remember and kept is not None and self.hint_hold_s is not None:  # the blinking chain (hint_hold_s)
                 held = ((kept.sweep != 0.0) & (hint != 0.0) & (hint != kept.sweep)
                         & ~np.where(kept.sweep > 0.0, heard_ccw, heard_cw) & (t_s - kept.sweep_s < self.hint_hold_s))
@@ -484,7 +484,7 @@ class CaptureLaw:
     def steer_of_one(self, own: NDArray[np.float64], neighbours: NDArray[np.float64],
                      neighbours_attached: NDArray[np.bool_], hull: Hull, params: FieldParams,
                      announcements: Any = None, kept: tuple[float, bool, float, float, float] | None = None,
-                     t_s: float = 0.0) -> tuple[NDArray[np.float64], tuple[float, bool, float, float] | None]:
+                     t_s: float = 0.0) -> tuple[NDArray[np.float64], tuple[float, bool, float, float, float] | None]:
         """:meth:`velocity_of_one` with the relayed point kept between steps (:attr:`relay_keep`): row 0 of
         :meth:`steer`; ``kept`` is ``(s, up, heard_s, sweep, sweep_s)`` or None, as returned the step before."""
         u, kept_now = capture_steer_of_one(self, own, neighbours, neighbours_attached, hull, params,

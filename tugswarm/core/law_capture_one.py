@@ -410,7 +410,7 @@ def capture_velocity_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbou
 def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_attached: Any,
                          hull: Hull, params: FieldParams, trace: dict[str, Any] | None = None,
                          announcements: Any = None, kept: tuple[float, bool, float, float, float] | None = None,
-                         t_s: float = 0.0) -> tuple[tuple[float, float], tuple[float, bool, float, float] | None]:
+                         t_s: float = 0.0) -> tuple[tuple[float, float], tuple[float, bool, float, float, float] | None]:
     """Row 0 of ``law.steer(vstack([own, neighbours]), [False, *neighbours_attached], hull, params, ...)``.
 
     Args:

@@ -10,7 +10,7 @@ the nearest point announced by a neighbour within its range that is not blocked 
 The exception is the gap hint (:attr:`CaptureLaw.gap_hints <tugswarm.core.law_capture.CaptureLaw.gap_hints>`,
 :func:`chain_hints`): on a side where it verifies nothing, an attached robot passes on the nearest point an
 attached neighbour beyond it announced or hinted, so a chain tells its far gaps hop by hop; a listener only
-chooses its sweep side by the hints (:func:`hint_sides`), it never lands on one.
+chooses its sweep side by the hints (:func:`hint_distances`, :func:`hint_sides`), it never lands on one.
 An announced point the listener sees taken meanwhile (announcements are a state period old) is moved on,
 in the direction it was announced, past the blocked arcs the listener sees (:attr:`CaptureLaw.relay_hop
 <tugswarm.core.law_capture.CaptureLaw.relay_hop>`; without it the point is dropped).
@@ -218,11 +218,9 @@ def hint_distances(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int6
     return d_ccw, d_cw
 
 
-def hint_sides(s: NDArray[np.float64], perimeter: float, me: NDArray[np.int64], ot: NDArray[np.int64],
-               heard: Announcements) -> NDArray[np.float64]:
-    """(M,) per listener +1 / -1 when the nearest point its neighbours ``ot`` announced or hinted lies
-    counter-clockwise / clockwise of it (:func:`hint_distances`), 0 when it heard none."""
-    d_ccw, d_cw = hint_distances(s, perimeter, me, ot, heard)
+def hint_sides(d_ccw: NDArray[np.float64], d_cw: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(M,) per listener +1 / -1 when the nearest point its neighbours announced or hinted lies counter-clockwise
+    / clockwise of it, 0 when it heard none, from its :func:`hint_distances`."""
     return np.where(np.isinf(d_ccw) & np.isinf(d_cw), 0.0, np.where(d_ccw <= d_cw, 1.0, -1.0))
 
 
