@@ -301,12 +301,10 @@ def _field_velocity(
     r_i = np.array(_body_points(own_position_m, barge)[0])
     r_n = np.array(_body_points(neighbours_m, barge)) if len(neighbours_m) else np.zeros((0, 2))
     u, phi, kept = law_steer(law, r_i, r_n, hull, field, neighbours_attached, neighbours_announcements, relay_kept, t_s)
-    law_speed = math.hypot(float(u[0]), float(u[1]))
-    if law_speed > params.vmax_mps:
-        # Saturated before the docking cap, which cuts only the normal part: on a law velocity far above vmax
-        # (the capture law's nominal is its gain x the distance, 30 m/s at 10 m) the cut left the part along
-        # the hull whole, and 11 m off the barge the tugs set off nearly sideways (-2.81 rad instead of -1.64).
-        u = u * (params.vmax_mps / law_speed)
+    # Saturated before the docking cap, which cuts only the normal part: on a law velocity far above vmax
+    # (the capture law's nominal is its gain x the distance, 30 m/s at 10 m) the cut left the part along
+    # the hull whole, and 11 m off the barge the tugs set off nearly sideways (-2.81 rad instead of -1.64).
+    u = np.array(_within(float(u[0]), float(u[1]), params.vmax_mps))
     bp = hull.closest_boundary_point(r_i)
     ux, uy = docking_limit(u, r_i, hull, field.robot_radius, params, bp).tolist()
     c, s = math.cos(barge.yaw_rad), math.sin(barge.yaw_rad)
@@ -315,11 +313,17 @@ def _field_velocity(
         (px, py), (bx, by) = np.asarray(own_position_m, dtype=float).tolist(), barge.position_m.tolist()
         (bvx, bvy), r = barge.velocity_mps.tolist(), barge.yaw_rate_radps
         vx, vy = vx + bvx + r * -(py - by), vy + bvy + r * (px - bx)
-    speed = math.hypot(vx, vy)
-    if speed > params.vmax_mps:
-        scale = params.vmax_mps / speed
-        vx, vy = vx * scale, vy * scale
+    vx, vy = _within(vx, vy, params.vmax_mps)
     return np.array([vx, vy]), phi, r_i, bp, (ux, uy), kept
+
+
+def _within(vx: float, vy: float, limit: float) -> tuple[float, float]:
+    """``(vx, vy)`` scaled down to at most ``limit`` in length, direction kept (`laws.saturate` on floats)."""
+    speed = math.hypot(vx, vy)
+    if speed <= limit:
+        return vx, vy
+    scale = limit / speed
+    return vx * scale, vy * scale
 
 
 def field_velocity(

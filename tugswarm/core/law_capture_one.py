@@ -478,7 +478,7 @@ def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_
     next_right = min((lo for lo, _ in arcs if lo >= 0.0), default=math.inf)
     next_left = max((hi for _, hi in arcs if hi <= 0.0), default=-math.inf)
     relayed = False
-    kept_now: tuple[float, bool, float, float, float] | None = None
+    kept_point: tuple[float, bool, float] | None = None  # the relayed point steered by: (s, up, heard_s)
     remember = law.relay and law.relay_keep and law.sweep_memory
     way = kept[3] if remember and kept is not None and len(kept) > 3 else 0.0  # law.sweep_memory
     since = kept[4] if kept is not None and len(kept) > 4 else -math.inf  # when a point or hint that way was heard
@@ -537,7 +537,7 @@ def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_
             if relay is not None:  # one hop: a neighbour's verified free point (law_capture_relay.py)
                 delta, relayed = relay, True
                 if law.relay_keep:
-                    kept_now = ((s0 + relay) % perimeter, relay >= 0.0, last_heard, 0.0, 0.0)
+                    kept_point = ((s0 + relay) % perimeter, relay >= 0.0, last_heard)
             elif e > law.approach_height * lane:
                 delta = x_right if x_right <= -x_left else x_left
             else:  # the own sweep
@@ -546,8 +546,9 @@ def capture_steer_of_one(law: CaptureLaw, own: Any, neighbours: Any, neighbours_
         way = _sign(delta) if relayed and delta != 0.0 else hint if hint != 0.0 else way
     if relayed or (heard_ccw if way > 0.0 else heard_cw if way < 0.0 else False):
         since = t_s  # a point or hint heard the way the robot goes (hint_hold_s)
-    if kept_now is not None:
-        kept_now = (*kept_now[:3], way if remember else 0.0, since)
+    kept_now: tuple[float, bool, float, float, float] | None = None
+    if kept_point is not None:
+        kept_now = (*kept_point, way if remember else 0.0, since)
     elif remember and way != 0.0:
         kept_now = (math.nan, False, 0.0, way, since)
     if stretch is not None and law.vertex_gain is not None and not math.isinf(delta):

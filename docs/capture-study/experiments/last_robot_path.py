@@ -5,15 +5,12 @@ recorded every step. Per trial, for the robot that attaches last: the straight-l
 its own straight-line time, the time above 1.5 lane heights, within them down to the claim height, and below;
 its path length over vmax; its rank by distance (0 = the farthest). Then the arc it travels along the hull
 while within 1.5 lane heights, gross and net (medians)."""
-import sys, numpy as np, dataclasses
-from tugswarm.config import load_config
-from tugswarm.study import start_positions, swarm_params
+import sys, numpy as np
 from tugswarm.core.swarm import simulate
 from tugswarm.core.law_capture import CaptureLaw
+from recorded import recorded_setup
 scen, trials = sys.argv[1], int(sys.argv[2])
-cfg = load_config(f"configs/scenarios/{scen}.toml")
-starts = start_positions(cfg, trials, 1)
-sim = dataclasses.replace(swarm_params(cfg), record_every=1, record_positions=True)
+cfg, starts, sim = recorded_setup(scen, trials)
 law = CaptureLaw()
 res = simulate(starts, cfg.hull, cfg.field, law, sim)
 hull, par = cfg.hull, cfg.field

@@ -3,16 +3,12 @@
 At its lane entry (first e < 1.5 lane): robots attached by then, nearest free point (of the attached set then,
 arc distance, blocked arcs approximated by arc length) each way, and where it finally landed (arc offset)."""
 import sys, numpy as np
-from tugswarm.config import load_config
-from tugswarm.study import start_positions, swarm_params
 from tugswarm.core.swarm import simulate
 from tugswarm.core.law_capture import CaptureLaw
 from tugswarm.core.law_capture_arcs import arc_coordinates
+from recorded import recorded_setup
 scen, trials = sys.argv[1], int(sys.argv[2])
-cfg = load_config(f"configs/scenarios/{scen}.toml")
-starts = start_positions(cfg, trials, 1)
-import dataclasses
-sim = dataclasses.replace(swarm_params(cfg), record_every=4, record_positions=True)
+cfg, starts, sim = recorded_setup(scen, trials, record_every=4)
 law = CaptureLaw()
 res = simulate(starts, cfg.hull, cfg.field, law, sim)
 hull, par = cfg.hull, cfg.field

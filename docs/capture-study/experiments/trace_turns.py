@@ -6,15 +6,12 @@ plan (landing offset, relayed flag, clearance, arc coordinate, kept sweep) is re
 and prints, for the robot that attaches last, every change of (blind / relayed / own end, direction) while it is
 within 1.5 lane heights, and the count of blind-to-blind flips. With ``v``: at each blind state, what every
 attached robot in range announced (verified points and gap hints, per side)."""
-import sys, numpy as np, dataclasses
-from tugswarm.config import load_config
-from tugswarm.study import start_positions, swarm_params
+import sys, numpy as np
 from tugswarm.core.swarm import simulate
 from tugswarm.core.law_capture import CaptureLaw, safety_filter
+from recorded import recorded_setup
 scen, trials = sys.argv[1], [int(v) for v in sys.argv[2].split(',')]
-cfg = load_config(f"configs/scenarios/{scen}.toml")
-allstarts = start_positions(cfg, max(trials) + 1, 1)
-sim = dataclasses.replace(swarm_params(cfg), record_every=1, record_positions=True)
+cfg, allstarts, sim = recorded_setup(scen, max(trials) + 1)
 law = CaptureLaw()
 c_safe, D, lane, claim = law.spacing(cfg.field)
 class Tracing:
